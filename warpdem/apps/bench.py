@@ -1,0 +1,70 @@
+"""``python -m warpdem bench``: throughput of the full DEM step on a dense, consolidated sample.
+
+The sample is prepared with the triaxial phases (Chende sand parameters, uniform radii of mean
+0.09 mm, radius expansion and servo consolidation to 100 kPa with loose criteria), or loaded from
+a packing file and consolidated; then ``steps`` steps of triaxial compression are timed. Only
+those steps count; preparation and kernel compilation are excluded.
+"""
+
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from warpdem.config import build_config
+from warpdem.types import DTYPE_NAME
+
+
+def bench_config(particles: int, packing: str | None, device: str, seed: int):
+    return build_config({
+        "sample": {"particles": particles, "seed": seed, "packing_file": packing or ""},
+        "servo": {"stress_tolerance": 0.05, "unbalanced_limit": 0.05},
+        "run": {"device": device, "progress_interval": 10**9},
+        "output": {"plots": False},
+        "test": {"strain_rate": 7.3},
+    })
+
+
+def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, device: str,
+              seed: int = 1) -> dict:
+    """Prepare a sample and time ``steps`` shear steps; returns the JSON record."""
+    from warpdem.apps.triax import Triaxial
+
+    config = bench_config(particles, packing, device, seed)
+    test = Triaxial(config, comm)
+    tick = time.perf_counter()
+    test.generate()
+    if not test.imported:
+        test.expand()
+    test.consolidate()
+    prepare_time = time.perf_counter() - tick
+    sim = test.sim
+    sim.walls.set_stress((0, 1), config.test.confining_pressure)
+    sim.walls.set_strain_rate(2, config.test.strain_rate)
+    sim.step(10)  # settle the first rebuild of the new phase
+    for key in sim.timers:
+        sim.timers[key] = 0.0
+    builds = sim.neighbor.builds
+    comm.Barrier()
+    tick = time.perf_counter()
+    sim.step(steps)
+    comm.Barrier()
+    elapsed = time.perf_counter() - tick
+    elapsed = comm.allreduce(elapsed, op=MPI.MAX)
+    d = sim.diagnostics()
+    n = d["particles"]
+    timers = {k: comm.allreduce(v, op=MPI.MAX) for k, v in sim.timers.items()}
+    other = max(0.0, elapsed - sum(timers.values()))
+    ghosts = comm.allgather(sim.particles.ghost_count)
+    return {
+        "particles": n, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
+        "device": device,
+        "particle_steps_per_second": n * steps / elapsed,
+        "contacts_per_particle": d["coordination_number"],
+        "porosity": 1.0 - d["solid_volume"] / float(np.prod(sim.walls.lengths)),
+        "seconds": elapsed, "prepare_seconds": prepare_time,
+        "rebuilds": sim.neighbor.builds - builds,
+        "slots_per_particle": sim.neighbor.slots,
+        "ghosts_per_rank": ghosts,
+        "stage_seconds": {k: round(v, 4) for k, v in timers.items()} | {"other": round(other, 4)},
+    }

@@ -1,0 +1,363 @@
+"""The numerical triaxial apparatus (paper section 2.2; DESIGN.md section 2).
+
+Phases, each with its stop criterion (logged when it ends):
+0 generate     random loose cloud (or an imported packing, box fitted around it);
+1 expand       walls fixed, friction phi_gen, no rolling; radii multiplied every step by
+               m = 1 + (sigma_goal - sigma_mean) / sigma_goal (m_max - 1), m_max switched once to
+               the final value when the goal is first reached; ends when |sigma_mean - goal| <=
+               tol goal and the unbalanced force < limit (target 'stress'), or when the porosity
+               reaches the goal (target 'porosity');
+2 consolidate  all six walls servo-controlled to sigma_r; ends when every face is within tol of
+               sigma_r and the unbalanced force < limit; then friction -> phi, rolling on;
+3 shear        axial walls at constant true strain rate (in for compression, out for extension),
+               lateral walls servo-held at sigma_r; ends at the target |axial strain|.
+The same code runs on any communicator: all decisions use exact or pid-ordered global sums.
+"""
+
+import logging
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from mpi4py import MPI
+
+from warpdem.analysis import PHASE_NAMES, analyze, chang_model, dimensionless_numbers, shear_curves
+from warpdem.config import Config
+from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
+from warpdem.simulation import Simulation, UnstableError
+from warpdem.walls.servo import WallServo
+
+log = logging.getLogger(__name__)
+
+GENERATE, EXPAND, CONSOLIDATE, SHEAR = range(4)
+
+
+class PhaseBudgetError(RuntimeError):
+    """A preparation phase did not reach its criterion within prepare.max_steps."""
+
+
+@dataclass
+class Recorder:
+    """Time series kept on every rank (identical everywhere), written by rank 0."""
+
+    rows: dict = field(default_factory=dict)
+
+    def add(self, **values) -> None:
+        for key, value in values.items():
+            self.rows.setdefault(key, []).append(value)
+
+    def series(self) -> dict:
+        out = {k: np.asarray(v) for k, v in self.rows.items()}
+        if "wall_lower" in out and len(out["step"]):
+            length = out["wall_upper"] - out["wall_lower"]
+            phase = out["phase"]
+            start = np.nonzero(phase == SHEAR)[0]
+            ref = length[start[0]] if len(start) else length[0]
+            strain = np.log(ref / length)
+            out["axial_strain"] = strain[:, 2]
+            out["volumetric_strain"] = strain.sum(axis=1)
+            out["strain_xx"], out["strain_yy"], out["strain_zz"] = strain.T
+        return out
+
+
+class Triaxial:
+    """One triaxial test on a communicator.
+
+    Args:
+        config: validated configuration.
+        comm: communicator of the ranks running this test.
+    """
+
+    def __init__(self, config: Config, comm: MPI.Comm):
+        self.config = config
+        self.comm = comm
+        self.recorder = Recorder()
+        self.phase = GENERATE
+        self.sim: Simulation | None = None
+        self.start_time = time.perf_counter()
+        self.shear_start_step = 0
+        self.shear_start_time = 0.0
+        self.info: dict = {}
+        self.imported = False
+        self._last_step, self._last_time = 0, time.perf_counter()
+
+    # ---- set-up ---------------------------------------------------------------------------
+
+    def generate(self) -> None:
+        """Phase 0: the particle set and the box; builds the Simulation."""
+        c = self.config
+        rng = np.random.default_rng(c.sample.seed)
+        sigma = c.test.confining_pressure
+        if c.sample.packing_file:
+            centres, radii = read_packing(c.sample.packing_file)
+            lower, upper = fitted_box(centres, radii)
+            self.imported = True
+        else:
+            nominal = sample_radii(c.sample, rng)
+            lower, upper = box_for(nominal, c.sample.box_porosity, c.sample.aspect_ratio)
+            shrink = ((1.0 - c.sample.cloud_porosity) / (1.0 - c.sample.box_porosity)) ** (1 / 3)
+            radii = nominal * shrink
+            centres = random_cloud(radii, lower, upper, rng)
+            self.imported = False
+        area = float((upper - lower)[0] * (upper - lower)[1])
+        servo = WallServo(lower, upper, c.servo.stress_damping, c.servo.memory,
+                          c.servo.max_velocity)
+        sim = Simulation(self.comm, c.material.young_modulus, c.material.density, lower, upper,
+                         skin=c.run.skin_factor * float(np.mean(radii)), damping=c.run.damping,
+                         force_scale=sigma * area, device=c.run.device, servo=servo)
+        m = c.material
+        sim.set_contact(m.stiffness_ratio, m.generation_friction_angle_deg)
+        sim.load(np.arange(len(radii), dtype=np.int64), centres, radii)
+        self.sim = sim
+        self._set_dt()
+        log.info("generate: %d spheres, box %.4g x %.4g x %.4g mm, %s, dt %.3g s, %d ranks %s",
+                 len(radii), *(1e3 * (upper - lower)),
+                 "imported" if self.imported else "random cloud", sim.dt, self.comm.size,
+                 sim.domain.dims)
+
+    def _set_dt(self) -> None:
+        c = self.config
+        r_min = self.comm.allreduce(float(self.sim.owned("radius").min(initial=math.inf)),
+                                    op=MPI.MIN)
+        self.sim.set_dt(c.run.dt_factor * r_min * math.sqrt(c.material.density /
+                                                            c.material.young_modulus))
+
+    # ---- measurements ---------------------------------------------------------------------
+
+    def stresses(self) -> np.ndarray:
+        """Wall stresses of the last step [Pa], shape (6,)."""
+        return self.sim.walls.stresses(self.sim.wall_force)
+
+    def record(self) -> dict:
+        """Append one row to the series (collective)."""
+        sim = self.sim
+        d = sim.diagnostics()
+        s = self.stresses()
+        sxx, syy, szz = 0.5 * (s[0::2] + s[1::2])
+        volume = float(np.prod(sim.walls.lengths))
+        porosity = 1.0 - d["solid_volume"] / volume
+        self.recorder.add(
+            step=sim.step_count, time=sim.time, phase=self.phase, stress_xx=sxx, stress_yy=syy,
+            stress_zz=szz, deviator_stress=szz - 0.5 * (sxx + syy),
+            mean_stress=(sxx + syy + szz) / 3.0, porosity=porosity,
+            coordination_number=d["coordination_number"], unbalanced_force=d["unbalanced_force"],
+            kinetic_energy=d["kinetic_energy"], wall_lower=sim.walls.lower.copy(),
+            wall_upper=sim.walls.upper.copy(), wall_force=sim.wall_force.copy(),
+            wall_stiffness=sim.wall_stiffness.copy())
+        self._check_sanity(d, volume)
+        d["porosity"] = porosity
+        return d
+
+    def _check_sanity(self, d: dict, volume: float) -> None:
+        sim = self.sim
+        where = f"step {sim.step_count}, phase {PHASE_NAMES[self.phase]}"
+        if not math.isfinite(d["kinetic_energy"]):
+            raise UnstableError(f"non-finite kinetic energy at {where}")
+        if d["kinetic_energy"] > self.config.test.confining_pressure * volume:
+            raise UnstableError(f"kinetic energy blew up ({d['kinetic_energy']:.3g} J) at {where}")
+        escaped = sim.escaped(2.0 * d["radius_max"])
+        if escaped:
+            raise UnstableError(f"{escaped} particles left the walls at {where}")
+
+    def _progress(self, label: str, extra: str = "") -> None:
+        s = self.stresses()
+        sim = self.sim
+        now = time.perf_counter()
+        rate = (sim.step_count - self._last_step) / max(now - self._last_time, 1e-9)
+        self._last_step, self._last_time = sim.step_count, now
+        log.info("%-11s step %8d  sxx %8.1f syy %8.1f szz %8.1f kPa  %6.0f steps/s %s", label,
+                 sim.step_count, *(0.5e-3 * (s[0::2] + s[1::2])), rate, extra)
+
+    # ---- phases ---------------------------------------------------------------------------
+
+    def expand(self) -> None:
+        """Phase 1: radius expansion with fixed walls."""
+        c = self.config
+        sim = self.sim
+        self.phase = EXPAND
+        goal = c.prepare.expand_stress or c.test.confining_pressure
+        m_max = c.prepare.max_multiplier
+        switched = False
+        by_porosity = c.prepare.expand_target == "porosity"
+        sim.walls.fix()
+        check = c.prepare.check_interval
+        start = sim.step_count
+        porosity = 1.0
+        while True:
+            if sim.step_count - start >= c.prepare.max_steps:
+                raise PhaseBudgetError(f"expand did not reach its goal in prepare.max_steps = "
+                                       f"{c.prepare.max_steps} steps")
+            for _ in range(check):
+                if by_porosity:
+                    factor = m_max if porosity > c.prepare.expand_porosity else 1.0
+                else:
+                    sigma = float(np.mean(self.stresses()))
+                    factor = 1.0 + (goal - sigma) / goal * (m_max - 1.0)
+                    if not switched and sigma >= goal:
+                        switched = True
+                        m_max = c.prepare.final_max_multiplier
+                        log.info("expand: goal %.4g Pa first reached at step %d, m_max -> %g",
+                                 goal, sim.step_count, m_max)
+                if factor != 1.0:
+                    sim.scale_radii(factor)
+                sim.step()
+            d = self.record()
+            porosity = d["porosity"]
+            sigma = float(np.mean(self.stresses()))
+            if (sim.step_count - start) % c.run.progress_interval < check:
+                self._progress("expand", f"n {porosity:.4f} unb {d['unbalanced_force']:.3g}")
+            if by_porosity:
+                done = porosity <= c.prepare.expand_porosity and \
+                    d["unbalanced_force"] < c.servo.unbalanced_limit
+            else:
+                done = abs(sigma - goal) <= c.servo.stress_tolerance * goal and \
+                    d["unbalanced_force"] < c.servo.unbalanced_limit
+            if done:
+                break
+        self._set_dt()
+        log.info("expand: done at step %d: mean stress %.4g Pa, porosity %.4f, unbalanced %.3g",
+                 sim.step_count, sigma, porosity, d["unbalanced_force"])
+
+    def consolidate(self) -> None:
+        """Phase 2: isotropic servo consolidation to sigma_r."""
+        c = self.config
+        sim = self.sim
+        self.phase = CONSOLIDATE
+        sigma_r = c.test.confining_pressure
+        sim.walls.set_stress((0, 1, 2), sigma_r)
+        check = c.prepare.check_interval
+        start = sim.step_count
+        while True:
+            if sim.step_count - start >= c.prepare.max_steps:
+                raise PhaseBudgetError(f"consolidate did not reach its goal in prepare.max_steps "
+                                       f"= {c.prepare.max_steps} steps")
+            sim.step(check)
+            d = self.record()
+            error = float(np.max(np.abs(self.stresses() - sigma_r))) / sigma_r
+            if (sim.step_count - start) % c.run.progress_interval < check:
+                self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}")
+            if error <= c.servo.stress_tolerance and d["unbalanced_force"] < c.servo.unbalanced_limit:
+                break
+        m = c.material
+        sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
+                        m.rolling_plastic_coefficient, m.twisting_stiffness)
+        self.info["porosity_initial"] = d["porosity"]
+        self.info["coordination_number_initial"] = d["coordination_number"]
+        self.info["radius_mean"] = d["radius_mean"]
+        self.info["box_initial"] = sim.walls.lengths.copy()
+        log.info("consolidate: done at step %d: max face error %.3g, unbalanced %.3g, porosity "
+                 "%.4f, coordination %.2f; friction -> %g deg, rolling alpha_r -> %g",
+                 sim.step_count, error, d["unbalanced_force"], d["porosity"],
+                 d["coordination_number"], m.friction_angle_deg, m.rolling_stiffness)
+
+    def shear(self) -> None:
+        """Phase 3: constant-strain-rate compression or extension, lateral walls at sigma_r."""
+        c = self.config
+        sim = self.sim
+        self.phase = SHEAR
+        rate = c.test.strain_rate if c.test.mode == "compression" else -c.test.strain_rate
+        sim.walls.set_stress((0, 1), c.test.confining_pressure)
+        sim.walls.set_strain_rate(2, rate)
+        length0 = float(sim.walls.lengths[2])
+        target = c.test.axial_strain
+        steps_total = int(math.ceil(target / (c.test.strain_rate * sim.dt)))
+        interval = max(1, min(c.output.record_interval,
+                              int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
+        self.shear_start_step = sim.step_count
+        self.shear_start_time = time.perf_counter()
+        self.record()
+        log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
+                 c.test.mode, c.test.strain_rate, target, steps_total, interval)
+        next_progress = sim.step_count + c.run.progress_interval
+        while True:
+            sim.step(interval)
+            strain = abs(math.log(length0 / float(sim.walls.lengths[2])))
+            self.record()
+            if sim.step_count >= next_progress:
+                next_progress += c.run.progress_interval
+                done = sim.step_count - self.shear_start_step
+                elapsed = time.perf_counter() - self.shear_start_time
+                left = elapsed / max(done, 1) * max(steps_total - done, 0)
+                self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
+            if strain >= target:
+                break
+        log.info("shear: done at step %d, axial strain %.4f", sim.step_count, strain)
+
+    # ---- whole test -----------------------------------------------------------------------
+
+    def run(self) -> dict:
+        """All phases; returns the summary (identical on every rank)."""
+        self.generate()
+        if not self.imported:
+            self.expand()
+        self.consolidate()
+        self.shear()
+        return self.summary()
+
+    def summary(self) -> dict:
+        c = self.config
+        sim = self.sim
+        series = self.recorder.series()
+        values = analyze(series, c.test.mode)
+        wall_time = time.perf_counter() - self.start_time
+        shear_time = time.perf_counter() - self.shear_start_time
+        shear_steps = sim.step_count - self.shear_start_step
+        n = sim.global_count()
+        r_mean = self.info["radius_mean"]
+        box = self.info["box_initial"]
+        numbers = dimensionless_numbers(c, r_mean, float(np.min(box)))
+        contacts_per_volume = 0.5 * self.info["coordination_number_initial"] * n / float(
+            np.prod(box))
+        chang_e, chang_nu = chang_model(c.material.young_modulus, c.material.stiffness_ratio,
+                                        r_mean, contacts_per_volume)
+        summary = {
+            "mode": c.test.mode, "confining_pressure": c.test.confining_pressure,
+            "particles": n, "ranks": self.comm.size, "steps": sim.step_count,
+            "wall_time_s": wall_time, "porosity_initial": self.info["porosity_initial"],
+            **values,
+            "inertial_number": numbers["inertial_number"],
+            "stiffness_number": numbers["stiffness_number"],
+            "particle_steps_per_second": n * shear_steps / max(shear_time, 1e-9),
+            "radius_over_box": numbers["radius_over_box"],
+            "coordination_number_initial": self.info["coordination_number_initial"],
+            "chang_young_modulus": chang_e, "chang_poisson_ratio": chang_nu,
+            "young_modulus_over_y": values["young_modulus"] / c.material.young_modulus,
+            "dt": sim.dt,
+        }
+        if numbers["inertial_number"] > 1e-3:
+            log.warning("inertial number %.3g > 1e-3: the test is not quasi-static "
+                        "(paper Figure 4)", numbers["inertial_number"])
+        return summary
+
+    def final_state(self) -> dict:
+        """pid-sorted particle arrays (collective)."""
+        return self.sim.gather(["position", "velocity", "angular_velocity", "radius"])
+
+
+def curves_for_plot(series: dict) -> dict:
+    return shear_curves(series)
+
+
+def print_table(summary: dict, stream=sys.stdout) -> None:
+    """Short end-of-run table."""
+    rows = [
+        ("Young's modulus E", summary["young_modulus"] / 1e6, "MPa"),
+        ("E50", summary["young_modulus_50"] / 1e6, "MPa"),
+        ("Poisson's ratio nu", summary["poisson_ratio"], ""),
+        ("peak friction angle phi_m", summary["peak_friction_angle_deg"], "deg"),
+        ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg"),
+        ("initial porosity", summary["porosity_initial"], ""),
+        ("Chang E / nu", summary["chang_young_modulus"] / 1e6, f"MPa / "
+         f"{summary['chang_poisson_ratio']:.3f}"),
+        ("inertial number I", summary["inertial_number"], ""),
+        ("particle-steps/s (shear)", summary["particle_steps_per_second"], ""),
+        ("wall time", summary["wall_time_s"], "s"),
+    ]
+    print(f"triaxial {summary['mode']} at {summary['confining_pressure'] / 1e3:g} kPa, "
+          f"{summary['particles']} particles, {summary['ranks']} ranks, {summary['steps']} steps",
+          file=stream)
+    for name, value, unit in rows:
+        text = f"{value:.4g}" if isinstance(value, float) and math.isfinite(value) else "n/a"
+        print(f"  {name:<28} {text:>12} {unit}", file=stream)

@@ -1,0 +1,227 @@
+"""Command line: ``python -m warpdem {triax,bench,analyze,info}``.
+
+The only module that reads argv, configures logging, picks the device, names MPI.COMM_WORLD and
+calls Abort. Bad input exits 2 with one line, before anything is simulated or written; an
+unexpected exception on any rank is logged there and aborts the whole job (no hang).
+"""
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from warpdem import __version__
+from warpdem.config import ConfigError
+
+log = logging.getLogger("warpdem")
+
+EXIT_INPUT = 2
+EXIT_UNSTABLE = 3
+
+
+def _comm():
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
+def _setup_logging(rank: int, size: int, verbose: bool) -> None:
+    level = (logging.DEBUG if verbose else logging.INFO) if rank == 0 else logging.WARNING
+    logging.basicConfig(level=level, stream=sys.stderr,
+                        format=f"[{rank}/{size}] %(message)s", force=True)
+
+
+def _init_warp(device: str, verbose: bool) -> None:
+    import warp as wp
+
+    wp.config.quiet = not verbose
+    if not verbose:
+        wp.config.log_level = getattr(wp, "LOG_WARNING", 2) if hasattr(wp, "LOG_WARNING") else 2
+    wp.init()
+    if device != "cpu" and device not in [str(d) for d in wp.get_devices()]:
+        raise ConfigError(f"run.device = {device!r}: no such Warp device here "
+                          f"(have {', '.join(str(d) for d in wp.get_devices())})")
+
+
+def _fail(message: str, code: int = EXIT_INPUT) -> int:
+    print(f"warpdem: error: {message}", file=sys.stderr)
+    return code
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m warpdem", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"warpdem {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    triax = sub.add_parser("triax", help="run a numerical triaxial test")
+    triax.add_argument("--config", help="TOML file of settings")
+    triax.add_argument("--preset", help="starting settings: paper (default), quick, tiny")
+    triax.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override one setting (value parsed as TOML), e.g. test.mode=extension")
+    triax.add_argument("--output-dir", default="triax-out", help="where results go")
+    triax.add_argument("--resume", help="continue an interrupted run (not available yet)")
+    triax.add_argument("--verbose", action="store_true")
+
+    bench = sub.add_parser("bench", help="time the full DEM step on a dense packing")
+    bench.add_argument("--particles", type=int, default=10000)
+    bench.add_argument("--steps", type=int, default=2000)
+    bench.add_argument("--packing", help="'x y z r' text file to load instead of generating")
+    bench.add_argument("--device", default="cpu")
+    bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--verbose", action="store_true")
+
+    analyze = sub.add_parser("analyze", help="recompute summary.json from DIR/results.h5")
+    analyze.add_argument("directory")
+    analyze.add_argument("--elastic-strain", type=float, default=None,
+                         help="upper end of the E and nu fit range [-]")
+
+    sub.add_parser("info", help="versions, devices and MPI")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.command == "info":
+        return _info()
+    if args.command == "analyze":
+        return _analyze(args)
+    comm = _comm()
+    _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
+    try:
+        if args.command == "triax":
+            return _triax(args, comm)
+        return _bench(args, comm)
+    except ConfigError as error:
+        return _fail(str(error)) if comm.rank == 0 else EXIT_INPUT
+    except Exception:
+        log.exception("unexpected error on rank %d; aborting all ranks", comm.rank)
+        sys.stderr.flush()
+        if comm.size > 1:
+            comm.Abort(1)
+        return 1
+
+
+def _info() -> int:
+    import numpy
+    import warp as wp
+    from mpi4py import MPI
+
+    wp.config.quiet = True
+    wp.init()
+    print(json.dumps({"warpdem": __version__, "warp": wp.__version__, "numpy": numpy.__version__,
+                      "mpi": MPI.Get_library_version().splitlines()[0].strip(),
+                      "devices": [str(d) for d in wp.get_devices()]}))
+    return 0
+
+
+def _triax(args, comm) -> int:
+    from warpdem.config import config_to_toml, load_config
+    from warpdem.parallel.domain import DecompositionError
+
+    if args.resume:
+        raise ConfigError(f"--resume {args.resume!r}: checkpoints and resume are not available "
+                          f"in this version (issue 5)")
+    config = load_config(args.config, args.preset, args.set)
+    _check_packing(config)
+    _init_warp(config.run.device, args.verbose)
+    from warpdem.apps.triax import Triaxial, print_table
+    from warpdem.io import results
+    from warpdem.simulation import UnstableError
+
+    out = Path(args.output_dir)
+    test = Triaxial(config, comm)
+    code = 0
+    try:
+        try:
+            test.generate()
+        except DecompositionError as error:
+            raise ConfigError(str(error)) from None
+        if comm.rank == 0:
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "config.toml").write_text(config_to_toml(config))
+        if not test.imported:
+            test.expand()
+        test.consolidate()
+        test.shear()
+        summary = test.summary()
+    except UnstableError as error:
+        if comm.rank == 0:
+            print(f"warpdem: error: unstable run: {error}; keeping the {len(test.recorder.rows.get('step', []))} "
+                  f"recorded rows", file=sys.stderr)
+        summary = None
+        code = EXIT_UNSTABLE
+    final = test.final_state() if test.sim is not None else None
+    if comm.rank == 0:
+        series = test.recorder.series()
+        attrs = _attrs(config_to_toml(config), comm.size)
+        results.write_results(out / "results.h5", series, final, attrs)
+        if "step" in series:
+            results.write_curves(out / "curves.csv", series)
+        if summary is not None:
+            results.write_json(out / "summary.json", summary)
+            if config.output.plots:
+                from warpdem.analysis import shear_curves
+
+                results.write_plots(out / "plots", shear_curves(series), summary)
+            print_table(summary)
+            print(f"results in {out}/")
+    return code
+
+
+def _check_packing(config) -> None:
+    if config.sample.packing_file:
+        from warpdem.packing import read_packing
+
+        read_packing(config.sample.packing_file)
+
+
+def _attrs(config_text: str, ranks: int) -> dict:
+    import warp as wp
+
+    return {"config": config_text, "warpdem_version": __version__, "warp_version": wp.__version__,
+            "ranks": ranks}
+
+
+def _analyze(args) -> int:
+    import tomllib
+
+    from warpdem.analysis import ELASTIC_STRAIN, analyze
+    from warpdem.io import results
+
+    directory = Path(args.directory)
+    path = directory / "results.h5"
+    if not path.is_file():
+        return _fail(f"analyze {str(directory)!r}: no results.h5 there")
+    try:
+        series, _, attrs = results.read_results(path)
+        mode = tomllib.loads(attrs["config"])["test"]["mode"]
+    except (OSError, KeyError, tomllib.TOMLDecodeError) as error:
+        return _fail(f"analyze {str(path)!r}: not a warpdem results file ({error})")
+    strain = args.elastic_strain if args.elastic_strain is not None else ELASTIC_STRAIN
+    if not (0 < strain < 0.2):
+        return _fail(f"--elastic-strain {strain!r}: must be in (0, 0.2)")
+    values = analyze(series, mode, elastic_strain=strain)
+    summary_path = directory / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    summary.update(values)
+    results.write_json(summary_path, summary)
+    print(json.dumps({k: v for k, v in values.items()}, default=float))
+    return 0
+
+
+def _bench(args, comm) -> int:
+    if args.particles < 2 or args.steps < 1:
+        raise ConfigError(f"bench: --particles {args.particles} --steps {args.steps}: need "
+                          f">= 2 particles and >= 1 step")
+    _init_warp(args.device, args.verbose)
+    from warpdem.apps.bench import run_bench
+
+    result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed)
+    if comm.rank == 0:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

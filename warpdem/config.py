@@ -1,0 +1,407 @@
+"""Run configuration: one frozen dataclass per TOML table, validated before anything runs.
+
+``load_config`` merges, in order: the preset (``paper`` by default: the Chende sand parameters of
+the paper's Table 1), a TOML file, then ``--set key=value`` overrides (values parsed as TOML).
+Unknown keys are rejected with a close-match hint; every rule names the dotted key and value.
+"""
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """Invalid configuration; the message is one line naming the key, the value and the rule."""
+
+
+def require(ok: bool, key: str, value: Any, rule: str) -> None:
+    """Raise ConfigError ``key = value: must be rule`` unless ``ok``."""
+    if not ok:
+        raise ConfigError(f"{key} = {value!r}: must be {rule}")
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class MaterialConfig:
+    young_modulus: float = 8.0e8
+    """Contact Young's modulus Y [Pa] (paper eq. 4)."""
+    stiffness_ratio: float = 0.1
+    """alpha = k_s / k_n [-] (paper eq. 5)."""
+    friction_angle_deg: float = 22.0
+    """Inter-particle friction angle phi during the test [deg]."""
+    rolling_stiffness: float = 0.6
+    """alpha_r, k_r = alpha_r R_i R_j k_s [-] (paper eq. 6); 0 = no rolling resistance."""
+    rolling_plastic_coefficient: float = math.inf
+    """eta_r, |M_r| <= eta_r min(R_i, R_j) F_n [-]; inf = no cap (the paper's choice)."""
+    twisting_stiffness: float = 0.0
+    """alpha_tw, k_tw = alpha_tw R_i R_j k_s [-]; 0 = no twisting resistance (paper)."""
+    density: float = 2600.0
+    """Grain density rho [kg/m^3]."""
+    generation_friction_angle_deg: float = 20.0
+    """Friction angle during radius expansion and consolidation [deg] (rolling off then)."""
+
+    def __post_init__(self) -> None:
+        require(_finite(self.young_modulus) and self.young_modulus > 0,
+                "material.young_modulus", self.young_modulus, "a positive number [Pa]")
+        require(_finite(self.stiffness_ratio) and self.stiffness_ratio >= 0,
+                "material.stiffness_ratio", self.stiffness_ratio, ">= 0")
+        for key in ("friction_angle_deg", "generation_friction_angle_deg"):
+            value = getattr(self, key)
+            require(_finite(value) and 0 <= value < 90, f"material.{key}", value, "in [0, 90)")
+        require(_finite(self.rolling_stiffness) and self.rolling_stiffness >= 0,
+                "material.rolling_stiffness", self.rolling_stiffness, ">= 0")
+        require(isinstance(self.rolling_plastic_coefficient, int | float)
+                and self.rolling_plastic_coefficient >= 0,
+                "material.rolling_plastic_coefficient", self.rolling_plastic_coefficient,
+                ">= 0 (inf = no cap)")
+        require(_finite(self.twisting_stiffness) and self.twisting_stiffness >= 0,
+                "material.twisting_stiffness", self.twisting_stiffness, ">= 0")
+        require(_finite(self.density) and self.density > 0, "material.density", self.density,
+                "a positive number [kg/m^3]")
+
+
+@dataclass(frozen=True)
+class SampleConfig:
+    particles: int = 10000
+    """Number of spheres generated [-]."""
+    seed: int = 1
+    """Seed of the random cloud [-]."""
+    radius_mean: float = 0.09e-3
+    """Mean radius of the uniform size distribution [m]."""
+    radius_spread: float = 1.0 / 3.0
+    """Uniform radii in [mean (1 - spread), mean (1 + spread)] [-]."""
+    gradation: list = field(default_factory=list)
+    """Optional size distribution as [[diameter_m, percent_passing_by_mass], ...], increasing;
+    replaces the uniform distribution when given."""
+    packing_file: str = ""
+    """Import spheres instead of generating: text 'x y z r' lines or an earlier results.h5."""
+    box_porosity: float = 0.40
+    """Porosity the (cubic) box is sized for with the nominal radii [-]."""
+    cloud_porosity: float = 0.85
+    """Porosity of the loose random cloud (radii shrunk to fit) before expansion [-]."""
+    aspect_ratio: float = 1.0
+    """Box height over width, z over x and y [-]."""
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.particles, int) and not isinstance(self.particles, bool)
+                and 2 <= self.particles <= 50_000_000, "sample.particles", self.particles,
+                "an integer in [2, 5e7]")
+        require(isinstance(self.seed, int) and self.seed >= 0, "sample.seed", self.seed,
+                "a non-negative integer")
+        require(_finite(self.radius_mean) and self.radius_mean > 0, "sample.radius_mean",
+                self.radius_mean, "a positive radius [m]")
+        require(_finite(self.radius_spread) and 0 <= self.radius_spread < 1,
+                "sample.radius_spread", self.radius_spread, "in [0, 1)")
+        require(_finite(self.box_porosity) and 0 < self.box_porosity < 1, "sample.box_porosity",
+                self.box_porosity, "in (0, 1)")
+        require(_finite(self.cloud_porosity) and self.box_porosity < self.cloud_porosity < 1,
+                "sample.cloud_porosity", self.cloud_porosity, "in (sample.box_porosity, 1)")
+        require(_finite(self.aspect_ratio) and 0.2 <= self.aspect_ratio <= 5,
+                "sample.aspect_ratio", self.aspect_ratio, "in [0.2, 5]")
+        if self.gradation:
+            ok = isinstance(self.gradation, list) and all(
+                isinstance(row, list) and len(row) == 2 and all(_finite(v) for v in row)
+                for row in self.gradation)
+            require(ok and len(self.gradation) >= 2, "sample.gradation", self.gradation,
+                    "a list of at least two [diameter_m, percent_passing] pairs")
+            d = [row[0] for row in self.gradation]
+            p = [row[1] for row in self.gradation]
+            require(all(v > 0 for v in d) and all(b > a for a, b in zip(d, d[1:])),
+                    "sample.gradation", self.gradation, "positive, increasing diameters")
+            require(all(b >= a for a, b in zip(p, p[1:])) and p[0] >= 0 and p[-1] == 100,
+                    "sample.gradation", self.gradation,
+                    "percent passing non-decreasing from >= 0 to 100")
+
+
+@dataclass(frozen=True)
+class PrepareConfig:
+    expand_target: str = "stress"
+    """Radius expansion goal: 'stress' (mean wall stress) or 'porosity'."""
+    expand_stress: float = 0.0
+    """Mean stress that ends expansion [Pa]; 0 = test.confining_pressure."""
+    expand_porosity: float = 0.40
+    """Porosity that ends expansion when expand_target = 'porosity' [-]."""
+    max_multiplier: float = 1.001
+    """Largest radius multiplier per step, m_max, far from the goal [-]."""
+    final_max_multiplier: float = 1.00001
+    """m_max after the goal was first reached [-]."""
+    check_interval: int = 100
+    """Steps between stop-criterion checks [-]."""
+    max_steps: int = 2_000_000
+    """Step budget of each preparation phase; a phase that runs out stops with an error [-]."""
+
+    def __post_init__(self) -> None:
+        require(self.expand_target in ("stress", "porosity"), "prepare.expand_target",
+                self.expand_target, "'stress' or 'porosity'")
+        require(_finite(self.expand_stress) and self.expand_stress >= 0, "prepare.expand_stress",
+                self.expand_stress, ">= 0 [Pa]")
+        require(_finite(self.expand_porosity) and 0 < self.expand_porosity < 1,
+                "prepare.expand_porosity", self.expand_porosity, "in (0, 1)")
+        require(_finite(self.max_multiplier) and 1 < self.max_multiplier <= 1.1,
+                "prepare.max_multiplier", self.max_multiplier, "in (1, 1.1]")
+        require(_finite(self.final_max_multiplier)
+                and 1 < self.final_max_multiplier <= self.max_multiplier,
+                "prepare.final_max_multiplier", self.final_max_multiplier,
+                "in (1, prepare.max_multiplier]")
+        require(isinstance(self.check_interval, int) and self.check_interval >= 1,
+                "prepare.check_interval", self.check_interval, "an integer >= 1")
+        require(isinstance(self.max_steps, int) and self.max_steps >= 1, "prepare.max_steps",
+                self.max_steps, "an integer >= 1")
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    stress_damping: float = 0.25
+    """Share of the stress correction withheld per step (YADE stressDamping) [-]."""
+    memory: float = 0.8
+    """Weight of the previous wall displacement in the new one [-]."""
+    max_velocity: float = 1.0
+    """Largest servo wall speed [m/s]."""
+    stress_tolerance: float = 0.01
+    """Relative stress error every face must be within to end consolidation [-]."""
+    unbalanced_limit: float = 0.01
+    """Unbalanced-force ratio below which a preparation phase may end [-]."""
+
+    def __post_init__(self) -> None:
+        require(_finite(self.stress_damping) and 0 <= self.stress_damping < 1,
+                "servo.stress_damping", self.stress_damping, "in [0, 1)")
+        require(_finite(self.memory) and 0 <= self.memory < 1, "servo.memory", self.memory,
+                "in [0, 1)")
+        require(_finite(self.max_velocity) and self.max_velocity > 0, "servo.max_velocity",
+                self.max_velocity, "a positive speed [m/s]")
+        require(_finite(self.stress_tolerance) and 0 < self.stress_tolerance < 1,
+                "servo.stress_tolerance", self.stress_tolerance, "in (0, 1)")
+        require(_finite(self.unbalanced_limit) and 0 < self.unbalanced_limit < 1,
+                "servo.unbalanced_limit", self.unbalanced_limit, "in (0, 1)")
+
+
+@dataclass(frozen=True)
+class TestConfig:
+    mode: str = "compression"
+    """'compression' (axial walls move in) or 'extension' (out)."""
+    confining_pressure: float = 100.0e3
+    """Lateral (and consolidation) stress sigma_r [Pa]."""
+    strain_rate: float = 7.3
+    """Constant true axial strain rate [1/s]."""
+    axial_strain: float = 0.20
+    """Target |axial strain| (logarithmic) that ends the shear [-]."""
+
+    def __post_init__(self) -> None:
+        require(self.mode in ("compression", "extension"), "test.mode", self.mode,
+                "'compression' or 'extension'")
+        require(_finite(self.confining_pressure) and self.confining_pressure > 0,
+                "test.confining_pressure", self.confining_pressure, "a positive stress [Pa]")
+        require(_finite(self.strain_rate) and self.strain_rate > 0, "test.strain_rate",
+                self.strain_rate, "> 0 [1/s]")
+        require(_finite(self.axial_strain) and 0 < self.axial_strain < 1, "test.axial_strain",
+                self.axial_strain, "in (0, 1)")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    device: str = "cpu"
+    """Warp device: 'cpu' or 'cuda:N'."""
+    dt_factor: float = 0.5
+    """dt = dt_factor min(R) sqrt(rho / Y) [-] (the paper's half P-wave time)."""
+    damping: float = 0.2
+    """Global damping lambda [-] (YADE NewtonIntegrator)."""
+    skin_factor: float = 0.2
+    """Verlet skin over the mean radius [-]."""
+    progress_interval: int = 5000
+    """Steps between progress lines [-]."""
+
+    def __post_init__(self) -> None:
+        ok = self.device == "cpu" or (self.device.startswith("cuda:")
+                                      and self.device[5:].isdigit())
+        require(ok, "run.device", self.device, "'cpu' or 'cuda:N'")
+        require(_finite(self.dt_factor) and 0 < self.dt_factor <= 1, "run.dt_factor",
+                self.dt_factor, "in (0, 1]")
+        require(_finite(self.damping) and 0 <= self.damping < 1, "run.damping", self.damping,
+                "in [0, 1)")
+        require(_finite(self.skin_factor) and 0 < self.skin_factor <= 2, "run.skin_factor",
+                self.skin_factor, "in (0, 2]")
+        require(isinstance(self.progress_interval, int) and self.progress_interval >= 1,
+                "run.progress_interval", self.progress_interval, "an integer >= 1")
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    record_interval: int = 500
+    """Steps between recorded rows of the time series [-]."""
+    strain_interval: float = 1.0e-4
+    """Axial strain between recorded rows during shear (at most record_interval steps) [-]."""
+    vtk_interval: int = 0
+    """Steps between VTU frames; 0 = off."""
+    plots: bool = True
+    """Write plots/*.png with matplotlib."""
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.record_interval, int) and self.record_interval >= 1,
+                "output.record_interval", self.record_interval, "an integer >= 1")
+        require(_finite(self.strain_interval) and 0 < self.strain_interval <= 0.05,
+                "output.strain_interval", self.strain_interval, "in (0, 0.05]")
+        require(isinstance(self.vtk_interval, int) and self.vtk_interval >= 0,
+                "output.vtk_interval", self.vtk_interval, "an integer >= 0")
+        require(isinstance(self.plots, bool), "output.plots", self.plots, "true or false")
+
+
+@dataclass(frozen=True)
+class Config:
+    material: MaterialConfig = field(default_factory=MaterialConfig)
+    sample: SampleConfig = field(default_factory=SampleConfig)
+    prepare: PrepareConfig = field(default_factory=PrepareConfig)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    test: TestConfig = field(default_factory=TestConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+
+TABLES = {f.name: f.type for f in fields(Config)}
+
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {},
+    "quick": {
+        "sample": {"particles": 2000},
+        "test": {"strain_rate": 70.0, "axial_strain": 0.15},
+        "output": {"record_interval": 250},
+    },
+    "tiny": {
+        "sample": {"particles": 300},
+        "test": {"strain_rate": 400.0, "axial_strain": 0.05},
+        "prepare": {"final_max_multiplier": 1.0001},
+        "servo": {"stress_tolerance": 0.02, "unbalanced_limit": 0.02},
+        "output": {"record_interval": 100, "plots": False},
+    },
+}
+"""Named starting points: 'paper' = Table 1 of the paper (Chende sand, 10,000 particles);
+'quick' = 2,000 particles at an inertial number near 1e-3 (minutes on 2 cores); 'tiny' = a few
+hundred particles for tests."""
+
+
+def _hint(word: str, options: list[str]) -> str:
+    close = difflib.get_close_matches(word, options, n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _merge(base: dict, update: dict, where: str = "") -> dict:
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+    for key, value in update.items():
+        dotted = f"{where}{key}"
+        if not where:
+            if key not in TABLES:
+                raise ConfigError(f"{dotted}: unknown table{_hint(key, list(TABLES))}")
+            if not isinstance(value, dict):
+                raise ConfigError(f"{dotted} = {value!r}: must be a table")
+            out[key] = _merge(out.get(key, {}), value, f"{key}.")
+        else:
+            table = where[:-1]
+            names = [f.name for f in fields(TABLES[table])]
+            if key not in names:
+                raise ConfigError(f"{dotted}: unknown key{_hint(key, names)}")
+            out[key] = value
+    return out
+
+
+def _coerce(table: str, values: dict) -> dict:
+    """Accept ints for float fields (TOML '1' for 1.0) and reject wrong types clearly."""
+    out = {}
+    for f in fields(TABLES[table]):
+        if f.name not in values:
+            continue
+        value = values[f.name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(default) is not type(value) and not (isinstance(default, list)
+                                                     and isinstance(value, list)):
+            raise ConfigError(f"{table}.{f.name} = {value!r}: must be of type "
+                              f"{type(default).__name__}")
+        out[f.name] = value
+    return out
+
+
+def parse_assignment(text: str) -> dict:
+    """``a.b=value`` (value as TOML, bare words as strings) -> {'a': {'b': value}}."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: must be key=value")
+    key, raw = (s.strip() for s in text.split("=", 1))
+    parts = key.split(".")
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError(f"--set {key!r}: must name table.key, e.g. test.mode")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return {parts[0]: {parts[1]: value}}
+
+
+def build_config(values: dict) -> Config:
+    """Config from a nested dict of tables (missing keys take their defaults)."""
+    merged = _merge({}, values)
+    kwargs = {name: TABLES[name](**_coerce(name, merged.get(name, {}))) for name in TABLES}
+    config = Config(**kwargs)
+    if config.prepare.expand_target == "porosity":
+        require(config.prepare.expand_porosity > config.sample.box_porosity - 0.3,
+                "prepare.expand_porosity", config.prepare.expand_porosity,
+                "reachable from sample.box_porosity")
+    return config
+
+
+def load_config(path: str | Path | None = None, preset: str | None = None,
+                assignments: list[str] | None = None) -> Config:
+    """Preset, then TOML file, then ``key=value`` overrides -> validated Config."""
+    name = preset or "paper"
+    if name not in PRESETS:
+        raise ConfigError(f"--preset {name!r}: unknown preset{_hint(name, list(PRESETS))}; "
+                          f"choose from {', '.join(PRESETS)}")
+    values = _merge({}, PRESETS[name])
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"--config {str(path)!r}: file not found")
+        try:
+            data = tomllib.loads(path.read_text())
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
+            raise ConfigError(f"--config {str(path)!r}: malformed TOML: {error}") from None
+        values = _merge(values, data)
+    for text in assignments or []:
+        values = _merge(values, parse_assignment(text))
+    return build_config(values)
+
+
+def config_to_dict(config: Config) -> dict:
+    """Nested plain dict of a Config (for TOML and HDF5 attributes)."""
+    return dataclasses.asdict(config)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
+
+
+def config_to_toml(config: Config) -> str:
+    """Fully resolved TOML text of a Config (loads back to an equal Config)."""
+    lines = []
+    for table, values in config_to_dict(config).items():
+        lines.append(f"[{table}]")
+        lines.extend(f"{key} = {_toml_value(value)}" for key, value in values.items())
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Sphere-sphere and sphere-wall contact physics."""

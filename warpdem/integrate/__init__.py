@@ -1,0 +1,1 @@
+"""Time integration: leapfrog with YADE's global damping."""

@@ -1,0 +1,68 @@
+"""Leapfrog integration with YADE's global (Cundall) damping, radius scaling and diagnostics.
+
+Status array layout (float64): [0] largest squared displacement since the last neighbour-list
+build [m^2], [1] 1 when a non-finite position or velocity was produced.
+"""
+
+import warp as wp
+
+from warpdem.contact.laws import true_sign
+from warpdem.types import Real, Vec3
+
+
+@wp.func
+def damp(acceleration: Vec3, velocity: Vec3, damping: Real, dt: Real) -> Vec3:
+    """a_k <- a_k (1 - lambda sign(a_k (v_k + dt a_k / 2))) per component (YADE NewtonIntegrator)."""
+    out = acceleration
+    for c in range(3):
+        a = acceleration[c]
+        out[c] = a * (Real(1.0) - damping * true_sign(a * (velocity[c] + Real(0.5) * dt * a)))
+    return out
+
+
+@wp.kernel(enable_backward=False)
+def integrate_leapfrog(
+    force: wp.array(dtype=Vec3),
+    torque: wp.array(dtype=Vec3),
+    mass: wp.array(dtype=Real),
+    inertia: wp.array(dtype=Real),
+    position_ref: wp.array(dtype=Vec3),
+    damping: Real,
+    dt: Real,
+    # outputs
+    position: wp.array(dtype=Vec3),
+    velocity: wp.array(dtype=Vec3),
+    angular_velocity: wp.array(dtype=Vec3),
+    status: wp.array(dtype=Real),
+):
+    i = wp.tid()
+    v = velocity[i]
+    w = angular_velocity[i]
+    a = damp(force[i] / mass[i], v, damping, dt)
+    alpha = damp(torque[i] / inertia[i], w, damping, dt)
+    v = v + a * dt
+    w = w + alpha * dt
+    x = position[i] + v * dt
+    velocity[i] = v
+    angular_velocity[i] = w
+    position[i] = x
+    d = x - position_ref[i]
+    wp.atomic_max(status, 0, wp.dot(d, d))
+    check = wp.dot(x, x) + wp.dot(v, v) + wp.dot(w, w)
+    if not wp.isfinite(check):
+        status[1] = Real(1.0)
+
+
+@wp.kernel(enable_backward=False)
+def scale_radii(
+    factor: Real,
+    # outputs
+    radius: wp.array(dtype=Real),
+    mass: wp.array(dtype=Real),
+    inertia: wp.array(dtype=Real),
+):
+    """Radius expansion: R *= m, mass *= m^3, inertia *= m^5 (density kept)."""
+    i = wp.tid()
+    radius[i] = radius[i] * factor
+    mass[i] = mass[i] * factor * factor * factor
+    inertia[i] = inertia[i] * factor * factor * factor * factor * factor

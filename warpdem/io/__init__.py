@@ -1,0 +1,1 @@
+"""Result files: HDF5 series and final state, CSV curves, plots, VTU frames."""

@@ -1,0 +1,107 @@
+"""results.h5, curves.csv, summary.json and plots (rank 0 only; h5py/matplotlib imported inside).
+
+results.h5 layout:
+- ``series/<name>``: one dataset per recorded quantity, one row per record (docs/results.md);
+- ``final/<field>``: pid-sorted particle arrays at the end (pid, position, velocity,
+  angular_velocity, radius);
+- attributes: ``config`` (resolved TOML), ``warpdem_version``, ``warp_version``, ``ranks``.
+Files are written to a temporary name and renamed, so a reader never sees a half file.
+"""
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+CURVE_COLUMNS = ["step", "time", "phase", "axial_strain", "volumetric_strain", "stress_xx",
+                 "stress_yy", "stress_zz", "deviator_stress", "mean_stress", "porosity",
+                 "coordination_number", "unbalanced_force"]
+
+
+def _replace(tmp: Path, final: Path) -> None:
+    os.replace(tmp, final)
+
+
+def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> None:
+    """Write results.h5 atomically."""
+    import h5py
+
+    tmp = path.with_suffix(".h5.tmp")
+    with h5py.File(tmp, "w") as f:
+        group = f.create_group("series")
+        for name, values in series.items():
+            group.create_dataset(name, data=np.asarray(values))
+        if final is not None:
+            group = f.create_group("final")
+            for name, values in final.items():
+                group.create_dataset(name, data=np.asarray(values))
+        for key, value in attrs.items():
+            f.attrs[key] = value
+    _replace(tmp, path)
+
+
+def read_results(path: Path) -> tuple[dict, dict, dict]:
+    """(series, final, attrs) of a results.h5."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        series = {k: np.asarray(v) for k, v in f["series"].items()}
+        final = {k: np.asarray(v) for k, v in f["final"].items()} if "final" in f else {}
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    return series, final, attrs
+
+
+def write_curves(path: Path, series: dict) -> None:
+    """curves.csv: the main curves, one row per record."""
+    tmp = path.with_suffix(".csv.tmp")
+    columns = [np.asarray(series[name]) for name in CURVE_COLUMNS]
+    with open(tmp, "w") as f:
+        f.write(",".join(CURVE_COLUMNS) + "\n")
+        for row in zip(*columns):
+            f.write(",".join(repr(float(v)) if not isinstance(v, np.integer) else str(v)
+                             for v in row) + "\n")
+    _replace(tmp, path)
+
+
+def write_json(path: Path, data: dict) -> None:
+    """JSON with NaN written as null."""
+    def clean(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, np.generic):
+            return clean(value.item())
+        return value
+
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps({k: clean(v) for k, v in data.items()}, indent=2) + "\n")
+    _replace(tmp, path)
+
+
+def write_plots(directory: Path, curves: dict, summary: dict) -> list[Path]:
+    """plots/response.png: q and eps_v against eps_a (the paper's Figure 3)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
+    ea = 100 * curves["axial_strain"]
+    top.plot(ea, curves["deviator_stress"] / 1e3, "k-")
+    top.set_ylabel("deviator stress q [kPa]")
+    top.set_title(f"triaxial {summary['mode']}, sigma_r = {summary['confining_pressure'] / 1e3:g}"
+                  f" kPa, phi_m = {summary['peak_friction_angle_deg']:.1f} deg")
+    bottom.plot(ea, 100 * curves["volumetric_strain"], "k-")
+    bottom.set_xlabel("axial strain [%]")
+    bottom.set_ylabel("volumetric strain [%] (contraction +)")
+    bottom.set_title(f"psi = {summary['dilatancy_angle_deg']:.1f} deg, "
+                     f"nu = {summary['poisson_ratio']:.2f}")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = directory / "response.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]

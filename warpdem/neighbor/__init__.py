@@ -1,0 +1,1 @@
+"""Cell binning and Verlet neighbour lists with pid-keyed contact history."""

@@ -1,0 +1,156 @@
+"""Cell binning and Verlet-list kernels.
+
+Particles (owned and ghost rows) are counting-sorted into a dense grid of cubic cells at least
+as wide as the largest search distance 2 R_max + skin. The list of an owned particle holds every
+other row within R_i + R_j + skin, sorted by partner pid; when a row has more candidates than
+slots the kernel keeps counting without writing, so the host can grow the slots and redo the
+build. History of the previous list is carried over by matching partner pids.
+"""
+
+import warp as wp
+
+from warpdem.types import Real, Vec3
+
+
+@wp.struct
+class Grid:
+    """Dense cell grid covering the rows of one rank."""
+
+    origin: Vec3
+    """Lower corner [m]."""
+    inverse_cell: Real
+    """1 / cell width [1/m]."""
+    nx: int
+    ny: int
+    nz: int
+
+
+@wp.func
+def cell_coord(x: Real, origin: Real, inverse_cell: Real, n: int) -> int:
+    """Cell index along one axis, clamped into the grid (rows outside fall into edge cells)."""
+    c = int(wp.floor((x - origin) * inverse_cell))
+    return wp.clamp(c, 0, n - 1)
+
+
+@wp.kernel(enable_backward=False)
+def count_cells(
+    position: wp.array(dtype=Vec3),
+    grid: Grid,
+    # outputs
+    cell_of: wp.array(dtype=wp.int32),
+    cell_count: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    x = position[i]
+    cx = cell_coord(x[0], grid.origin[0], grid.inverse_cell, grid.nx)
+    cy = cell_coord(x[1], grid.origin[1], grid.inverse_cell, grid.ny)
+    cz = cell_coord(x[2], grid.origin[2], grid.inverse_cell, grid.nz)
+    c = (cz * grid.ny + cy) * grid.nx + cx
+    cell_of[i] = c
+    wp.atomic_add(cell_count, c, 1)
+
+
+@wp.kernel(enable_backward=False)
+def fill_cells(
+    cell_of: wp.array(dtype=wp.int32),
+    cell_start: wp.array(dtype=wp.int32),
+    # outputs
+    cell_cursor: wp.array(dtype=wp.int32),
+    cell_items: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    c = cell_of[i]
+    slot = wp.atomic_add(cell_cursor, c, 1)
+    cell_items[cell_start[c] + slot] = i
+
+
+@wp.kernel(enable_backward=False)
+def build_verlet_list(
+    position: wp.array(dtype=Vec3),
+    radius: wp.array(dtype=Real),
+    pid: wp.array(dtype=wp.int64),
+    cell_of: wp.array(dtype=wp.int32),
+    cell_start: wp.array(dtype=wp.int32),
+    cell_count: wp.array(dtype=wp.int32),
+    cell_items: wp.array(dtype=wp.int32),
+    grid: Grid,
+    skin: Real,
+    old_pid: wp.array2d(dtype=wp.int64),
+    old_count: wp.array(dtype=wp.int32),
+    old_shear: wp.array2d(dtype=Vec3),
+    old_rolling: wp.array2d(dtype=Vec3),
+    old_twisting: wp.array2d(dtype=Real),
+    old_normal: wp.array2d(dtype=Vec3),
+    # outputs
+    partner_row: wp.array2d(dtype=wp.int32),
+    partner_pid: wp.array2d(dtype=wp.int64),
+    partner_count: wp.array(dtype=wp.int32),
+    shear: wp.array2d(dtype=Vec3),
+    rolling: wp.array2d(dtype=Vec3),
+    twisting: wp.array2d(dtype=Real),
+    contact_normal: wp.array2d(dtype=Vec3),
+    demand: wp.array(dtype=wp.int32),
+):
+    i = wp.tid()
+    slots = partner_row.shape[1]
+    x = position[i]
+    r = radius[i]
+    c = cell_of[i]
+    cx = c % grid.nx
+    cy = (c // grid.nx) % grid.ny
+    cz = c // (grid.nx * grid.ny)
+    count = int(0)
+    for dz in range(-1, 2):
+        z = cz + dz
+        if z < 0 or z >= grid.nz:
+            continue
+        for dy in range(-1, 2):
+            y = cy + dy
+            if y < 0 or y >= grid.ny:
+                continue
+            for dx in range(-1, 2):
+                xx = cx + dx
+                if xx < 0 or xx >= grid.nx:
+                    continue
+                cell = (z * grid.ny + y) * grid.nx + xx
+                start = cell_start[cell]
+                for q in range(cell_count[cell]):
+                    j = cell_items[start + q]
+                    if j == i:
+                        continue
+                    d = position[j] - x
+                    reach = r + radius[j] + skin
+                    if wp.dot(d, d) < reach * reach:
+                        if count < slots:
+                            # insertion into the pid-sorted row
+                            pj = pid[j]
+                            k = count
+                            while k > 0 and partner_pid[i, k - 1] > pj:
+                                partner_pid[i, k] = partner_pid[i, k - 1]
+                                partner_row[i, k] = partner_row[i, k - 1]
+                                k = k - 1
+                            partner_pid[i, k] = pj
+                            partner_row[i, k] = j
+                        count = count + 1
+    partner_count[i] = count
+    wp.atomic_max(demand, 0, count)
+    if count > slots:
+        return
+    # carry history over by partner pid (both rows sorted: merge)
+    zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
+    m = int(0)
+    old_n = wp.min(old_count[i], old_pid.shape[1])
+    for k in range(count):
+        pk = partner_pid[i, k]
+        while m < old_n and old_pid[i, m] < pk:
+            m = m + 1
+        if m < old_n and old_pid[i, m] == pk:
+            shear[i, k] = old_shear[i, m]
+            rolling[i, k] = old_rolling[i, m]
+            twisting[i, k] = old_twisting[i, m]
+            contact_normal[i, k] = old_normal[i, m]
+        else:
+            shear[i, k] = zero
+            rolling[i, k] = zero
+            twisting[i, k] = Real(0.0)
+            contact_normal[i, k] = zero

@@ -1,0 +1,152 @@
+"""Particle sets: size distributions, the random loose cloud, and packing files.
+
+Every rank calls these with the same arguments and gets the same arrays (one seeded numpy
+Generator, no rank-dependent step), so generation does not depend on the rank count.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from warpdem.config import ConfigError, SampleConfig
+
+
+def sample_radii(sample: SampleConfig, rng: np.random.Generator) -> np.ndarray:
+    """Radii [m] of ``sample.particles`` spheres from the configured size distribution.
+
+    Uniform in [mean (1 - spread), mean (1 + spread)] by default. With ``sample.gradation``
+    (diameter, percent passing by mass), diameters are drawn from the mass distribution
+    (piecewise linear inverse CDF) and then kept with probability proportional to d^-3, which
+    turns mass fractions into number fractions.
+    """
+    n = sample.particles
+    if not sample.gradation:
+        low = sample.radius_mean * (1.0 - sample.radius_spread)
+        high = sample.radius_mean * (1.0 + sample.radius_spread)
+        return rng.uniform(low, high, n)
+    table = np.asarray(sample.gradation, dtype=np.float64)
+    diameter, passing = table[:, 0], table[:, 1] / 100.0
+    keep = np.concatenate([[True], np.diff(passing) > 0])
+    diameter, passing = diameter[keep], passing[keep]
+    out = np.empty(0)
+    d_min = diameter[0]
+    while len(out) < n:
+        d = np.interp(rng.uniform(passing[0], 1.0, 4 * n), passing, diameter)
+        accept = rng.uniform(0.0, 1.0, len(d)) < (d_min / d) ** 3
+        out = np.concatenate([out, d[accept]])
+    return 0.5 * out[:n]
+
+
+def box_for(radii: np.ndarray, porosity: float, aspect_ratio: float = 1.0):
+    """Box [lower, upper] (centred at 0) whose porosity with these radii is ``porosity``."""
+    solid = float(np.sum(4.0 / 3.0 * np.pi * radii**3))
+    volume = solid / (1.0 - porosity)
+    width = (volume / aspect_ratio) ** (1.0 / 3.0)
+    half = 0.5 * np.array([width, width, width * aspect_ratio])
+    return -half, half
+
+
+def random_cloud(radii: np.ndarray, lower, upper, rng: np.random.Generator,
+                 max_tries: int = 2000) -> np.ndarray:
+    """Centres [m] of non-overlapping spheres placed at random inside the box.
+
+    Larger spheres are placed first; each is retried until it overlaps no placed sphere and no
+    wall. Raises ConfigError when the box is too full to place them.
+    """
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    n = len(radii)
+    cell = 2.0 * float(radii.max())
+    dims = np.maximum(1, np.floor((upper - lower) / cell).astype(int))
+    grid: dict[tuple, list[int]] = {}
+    centres = np.zeros((n, 3))
+    order = np.argsort(-radii, kind="stable")
+    for index in order:
+        r = radii[index]
+        lo, hi = lower + r, upper - r
+        if np.any(hi <= lo):
+            raise ConfigError(f"sample: a sphere of radius {r:.3g} m does not fit in the box")
+        for _ in range(max_tries):
+            x = rng.uniform(lo, hi)
+            c = tuple(np.minimum(((x - lower) / cell).astype(int), dims - 1))
+            clear = True
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for other in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
+                            d = centres[other] - x
+                            reach = radii[other] + r
+                            if d @ d < reach * reach:
+                                clear = False
+                                break
+                        if not clear:
+                            break
+                    if not clear:
+                        break
+                if not clear:
+                    break
+            if clear:
+                centres[index] = x
+                grid.setdefault(c, []).append(index)
+                break
+        else:
+            raise ConfigError(
+                f"sample.particles = {n}: could not place sphere {index} without overlap after "
+                f"{max_tries} tries: raise sample.cloud_porosity")
+    return centres
+
+
+def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Centres and radii [m] from a text file of 'x y z r' lines (YADE export.text; '#' lines
+    ignored) or from the ``final`` group of a warpdem results.h5."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"sample.packing_file = {str(path)!r}: file not found")
+    if path.suffix in (".h5", ".hdf5"):
+        import h5py
+
+        try:
+            with h5py.File(path, "r") as f:
+                final = f["final"]
+                centres = np.asarray(final["position"], dtype=np.float64)
+                radii = np.asarray(final["radius"], dtype=np.float64)
+        except (OSError, KeyError) as error:
+            raise ConfigError(f"sample.packing_file = {str(path)!r}: not a warpdem results file "
+                              f"with a 'final' group ({error})") from None
+    else:
+        rows = []
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            text = line.strip()
+            if not text or text.startswith("#"):
+                continue
+            parts = text.split()
+            try:
+                values = [float(v) for v in parts[:4]]
+            except ValueError:
+                values = []
+            if len(values) != 4 or not all(math.isfinite(v) for v in values):
+                raise ConfigError(f"sample.packing_file = {str(path)!r}: line {number} is not "
+                                  f"'x y z r': {text[:60]!r}")
+            rows.append(values)
+        if not rows:
+            raise ConfigError(f"sample.packing_file = {str(path)!r}: no spheres in the file")
+        data = np.asarray(rows)
+        centres, radii = data[:, :3], data[:, 3]
+    if len(radii) < 2 or np.any(radii <= 0):
+        raise ConfigError(f"sample.packing_file = {str(path)!r}: needs at least two spheres, "
+                          f"all with radius > 0")
+    return centres, radii
+
+
+def fitted_box(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tightest axis-aligned box around the spheres."""
+    return (centres - radii[:, None]).min(axis=0), (centres + radii[:, None]).max(axis=0)
+
+
+def write_packing(path: str | Path, centres: np.ndarray, radii: np.ndarray) -> None:
+    """Write 'x y z r' lines (readable by ``read_packing`` and YADE's ymport.text)."""
+    with open(path, "w") as f:
+        f.write("# x y z r [m], warpdem\n")
+        for x, r in zip(centres, radii):
+            f.write(f"{x[0]!r} {x[1]!r} {x[2]!r} {r!r}\n")

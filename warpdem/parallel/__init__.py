@@ -1,0 +1,1 @@
+"""Domain decomposition over MPI ranks: ownership, halo (ghosts), migration, exact sums."""

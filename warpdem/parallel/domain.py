@@ -1,0 +1,199 @@
+"""Cartesian decomposition of the box over the ranks, halo (ghost) exchange and migration.
+
+Invariants (DESIGN.md section 3):
+- The box interior is split into ``MPI.Compute_dims(P, 3)`` slabs per axis at fixed fractions of
+  the current wall box, so subdomains move with the walls. The owner of a particle is a pure
+  function of its position and the box, evaluated identically on every rank.
+- At a neighbour-list rebuild, particles that left their subdomain migrate (axis by axis, one
+  neighbour hop each) with all their EXCHANGE fields and contact-history slots; then ghosts are
+  rebuilt: every row (owned, or ghost received along an earlier axis) within the halo width
+  W = 2 R_max + skin of a face is sent to that face's neighbour, x then y then z, so edge and
+  corner neighbours arrive without diagonal messages. Send lists are selected before any
+  receive of the same axis, so a particle never comes back to its owner.
+- Every step only the FORWARD fields of ghosts are refreshed, along the same send lists in the
+  same order (two Sendrecv per decomposed axis).
+
+Cost per step: 2 messages per decomposed axis, 9 floats per ghost. Failure modes: a subdomain
+narrower than W (too many ranks for the sample) is a ConfigError-like ``DecompositionError``
+raised on every rank at the same rebuild.
+"""
+
+import numpy as np
+from mpi4py import MPI
+
+from warpdem.neighbor.pairs import NeighborList
+from warpdem.state import PARTICLE_FIELDS, Particles, Role
+
+EXCHANGE_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.EXCHANGE]
+BORDER_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.BORDER]
+FORWARD_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.FORWARD]
+
+
+class DecompositionError(RuntimeError):
+    """The sample cannot feed this many ranks (a subdomain is narrower than the halo)."""
+
+
+def grid_dims(size: int) -> list[int]:
+    """Ranks per axis for ``size`` ranks, longest split on x."""
+    return list(MPI.Compute_dims(size, 3))
+
+
+class Domain:
+    """The subdomain of this rank and its exchanges.
+
+    Args:
+        comm: communicator of the ranks sharing the sample.
+    """
+
+    def __init__(self, comm: MPI.Comm):
+        self.comm = comm
+        self.dims = grid_dims(comm.size)
+        self.cart = comm.Create_cart(self.dims, periods=[False] * 3, reorder=False)
+        self.coords = self.cart.Get_coords(comm.rank)
+        self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
+        self.send_lists: list[tuple[int, np.ndarray, int, np.ndarray]] = []
+        self.ghost_counts: list[int] = []
+
+    def close(self) -> None:
+        self.cart.Free()
+
+    def owner_coords(self, position: np.ndarray, lower, upper) -> np.ndarray:
+        """Cartesian coordinates of the owner of each position, shape (n, 3)."""
+        lower = np.asarray(lower)
+        length = np.asarray(upper) - lower
+        c = np.floor((position - lower) / length * np.asarray(self.dims)).astype(np.int64)
+        return np.clip(c, 0, np.asarray(self.dims) - 1)
+
+    def owns(self, position: np.ndarray, lower, upper) -> np.ndarray:
+        """Mask of positions owned by this rank."""
+        return np.all(self.owner_coords(position, lower, upper) == np.asarray(self.coords), axis=1)
+
+    def bounds(self, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+        """Subdomain of this rank inside the box [lower, upper]."""
+        lower = np.asarray(lower, dtype=np.float64)
+        length = np.asarray(upper, dtype=np.float64) - lower
+        dims = np.asarray(self.dims)
+        coords = np.asarray(self.coords)
+        return lower + length * coords / dims, lower + length * (coords + 1) / dims
+
+    def check_width(self, lower, upper, halo: float) -> None:
+        """Raise DecompositionError on every rank if any subdomain is narrower than ``halo``."""
+        width = (np.asarray(upper) - np.asarray(lower)) / np.asarray(self.dims)
+        for axis in range(3):
+            if self.dims[axis] > 1 and width[axis] < halo:
+                raise DecompositionError(
+                    f"{self.comm.size} ranks split axis {'xyz'[axis]} into {self.dims[axis]} "
+                    f"slabs {width[axis]:.3g} m wide, narrower than the halo {halo:.3g} m "
+                    f"(2 R_max + skin): use fewer ranks or more particles")
+
+    # ---- migration -------------------------------------------------------------------------
+
+    def migrate(self, particles: Particles, neighbor: NeighborList, lower, upper) -> None:
+        """Move owned particles that left this subdomain to their owners, with their history.
+
+        Ghost rows are dropped first (they are rebuilt by ``build_ghosts``).
+        """
+        particles.ghost_count = 0
+        if self.comm.size == 1:
+            return
+        for axis in range(3):
+            if self.dims[axis] == 1:
+                continue
+            owned = particles.owned_count
+            position = particles.host("position", slice(0, owned))
+            target = self.owner_coords(position, lower, upper)[:, axis]
+            mine = self.coords[axis]
+            go_down = np.nonzero(target < mine)[0]
+            go_up = np.nonzero(target > mine)[0]
+            stay = np.nonzero(target == mine)[0]
+            lower_rank, upper_rank = self.neighbours[axis]
+            packets = {}
+            for rows, rank in ((go_down, lower_rank), (go_up, upper_rank)):
+                if len(rows) and rank < 0:
+                    raise RuntimeError("particle left the box")
+                packets[rank] = self._pack(particles, neighbor, rows)
+            arrived = []
+            for send_rank, recv_rank in ((lower_rank, upper_rank), (upper_rank, lower_rank)):
+                packet = packets.get(send_rank) if send_rank >= 0 else None
+                got = self.cart.sendrecv(packet, dest=send_rank if send_rank >= 0 else MPI.PROC_NULL,
+                                         source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
+                if got is not None:
+                    arrived.append(got)
+            if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
+                continue
+            kept = self._pack(particles, neighbor, stay)
+            rows = [kept] + arrived
+            count = sum(len(p["pid"]) for p in rows)
+            particles.reserve(count)
+            neighbor.reserve(particles.capacity, neighbor.slots)
+            start = 0
+            for packet in rows:
+                self._unpack(particles, neighbor, packet, start)
+                start += len(packet["pid"])
+            particles.owned_count = count
+
+    @staticmethod
+    def _pack(particles: Particles, neighbor: NeighborList, rows: np.ndarray) -> dict:
+        packet = {name: particles.host(name)[rows].copy() for name in EXCHANGE_FIELDS}
+        packet.update(neighbor.host_rows(rows))
+        return packet
+
+    @staticmethod
+    def _unpack(particles: Particles, neighbor: NeighborList, packet: dict, start: int) -> None:
+        for name in EXCHANGE_FIELDS:
+            particles.set_rows(name, packet[name], start)
+        neighbor.set_host_rows({k: v for k, v in packet.items() if k not in EXCHANGE_FIELDS},
+                               start)
+
+    # ---- ghosts ------------------------------------------------------------------------------
+
+    def build_ghosts(self, particles: Particles, lower, upper, halo: float) -> None:
+        """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour."""
+        self.send_lists = []
+        particles.ghost_count = 0
+        if self.comm.size == 1:
+            return
+        sub_lower, sub_upper = self.bounds(lower, upper)
+        for axis in range(3):
+            if self.dims[axis] == 1:
+                continue
+            lower_rank, upper_rank = self.neighbours[axis]
+            total = particles.total_count
+            x = particles.host("position", slice(0, total))[:, axis]
+            to_lower = np.nonzero(x < sub_lower[axis] + halo)[0] if lower_rank >= 0 else \
+                np.zeros(0, np.int64)
+            to_upper = np.nonzero(x > sub_upper[axis] - halo)[0] if upper_rank >= 0 else \
+                np.zeros(0, np.int64)
+            for rows, dest, source in ((to_lower, lower_rank, upper_rank),
+                                       (to_upper, upper_rank, lower_rank)):
+                packet = None
+                if dest >= 0:
+                    packet = {name: particles.host(name)[rows].copy() for name in BORDER_FIELDS}
+                got = self.cart.sendrecv(packet, dest=dest if dest >= 0 else MPI.PROC_NULL,
+                                         source=source if source >= 0 else MPI.PROC_NULL)
+                start = particles.total_count
+                count = len(got["pid"]) if got is not None else 0
+                if count:
+                    particles.reserve(start + count)
+                    for name in BORDER_FIELDS:
+                        particles.set_rows(name, got[name], start)
+                    particles.ghost_count += count
+                self.send_lists.append((dest, rows, source, np.arange(start, start + count)))
+
+    def refresh_ghosts(self, particles: Particles) -> None:
+        """Copy the FORWARD fields of every ghost from its owner (same order as the build)."""
+        for dest, rows, source, recv_rows in self.send_lists:
+            views = [particles.arrays[name].numpy() for name in FORWARD_FIELDS]
+            send = np.concatenate([v[rows].reshape(len(rows), -1) for v in views], axis=1) \
+                if dest >= 0 else np.zeros((0, 9))
+            recv = np.empty((len(recv_rows), send.shape[1] if len(rows) or dest >= 0 else 9))
+            self.cart.Sendrecv(np.ascontiguousarray(send),
+                               dest=dest if dest >= 0 else MPI.PROC_NULL,
+                               recvbuf=recv, source=source if source >= 0 else MPI.PROC_NULL)
+            if len(recv_rows):
+                column = 0
+                for v in views:
+                    width = 3 if v.ndim == 2 else 1
+                    block = recv[:, column:column + width]
+                    v[recv_rows] = block if width == 3 else block[:, 0]
+                    column += width

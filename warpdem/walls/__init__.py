@@ -1,0 +1,1 @@
+"""The six frictionless, axis-aligned walls of the box and their servo control."""

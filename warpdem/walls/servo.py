@@ -1,0 +1,119 @@
+"""Wall motion: YADE's TriaxialStressController servo law and constant-strain-rate walls.
+
+Walls 0..5 are x-, x+, y-, y+, z-, z+; wall w lies on axis w // 2, lower for even w. Positions
+are kept on the host (they are a few scalars) and passed to the kernels by value.
+
+Servo, per stress-controlled wall, with F the compressive force on it, K the sum of the k_n of
+its contacts and A its current area (compression positive):
+    delta = (sigma_goal A - F) / K      inward displacement that would cancel the error
+    delta = clamp(delta, -v_max dt, v_max dt)
+    T = (1 - stress_damping) delta + memory T_prev,    wall moves inward by T (speed T / dt).
+With no contact (K = 0) the wall moves inward at v_max. The inputs F and K are exact sums, so
+the servo takes the same decisions on any number of ranks.
+"""
+
+import enum
+
+import numpy as np
+
+
+class AxisControl(enum.IntEnum):
+    """How the two walls of an axis move."""
+
+    NONE = 0
+    FIXED = 1
+    """Walls do not move."""
+    STRESS = 2
+    """Each wall servo-controlled to the goal stress."""
+    STRAIN_RATE = 3
+    """Both walls move at a constant true strain rate (positive = compression)."""
+
+
+class WallServo:
+    """Positions and motion of the six walls.
+
+    Args:
+        lower: lower wall positions (x-, y-, z-) [m], shape (3,).
+        upper: upper wall positions (x+, y+, z+) [m], shape (3,).
+        stress_damping: YADE stressDamping [-].
+        memory: weight of the previous displacement [-].
+        max_velocity: largest servo speed [m/s].
+    """
+
+    def __init__(self, lower, upper, stress_damping: float = 0.25, memory: float = 0.8,
+                 max_velocity: float = 1.0):
+        self.lower = np.array(lower, dtype=np.float64)
+        self.upper = np.array(upper, dtype=np.float64)
+        self.stress_damping = float(stress_damping)
+        self.memory = float(memory)
+        self.max_velocity = float(max_velocity)
+        self.control = [AxisControl.FIXED] * 3
+        self.goal = np.zeros(3)
+        self.strain_rate = np.zeros(3)
+        self.previous = np.zeros(6)
+        self.velocity = np.zeros(6)
+        """Inward wall speeds of the last step [m/s]."""
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Box edge lengths [m], shape (3,)."""
+        return self.upper - self.lower
+
+    def areas(self) -> np.ndarray:
+        """Face area of each axis's walls [m^2], shape (3,)."""
+        length = self.lengths
+        return np.array([length[1] * length[2], length[0] * length[2], length[0] * length[1]])
+
+    def stresses(self, wall_force: np.ndarray) -> np.ndarray:
+        """Normal stress on each wall [Pa], shape (6,): force / current face area."""
+        return wall_force / np.repeat(self.areas(), 2)
+
+    def set_stress(self, axes, goal: float) -> None:
+        """Servo-control the walls of ``axes`` to ``goal`` [Pa]."""
+        for axis in axes:
+            self.control[axis] = AxisControl.STRESS
+            self.goal[axis] = goal
+
+    def set_strain_rate(self, axis: int, rate: float) -> None:
+        """Move both walls of ``axis`` at true strain rate ``rate`` [1/s] (positive shortens)."""
+        self.control[axis] = AxisControl.STRAIN_RATE
+        self.strain_rate[axis] = rate
+
+    def fix(self, axes=(0, 1, 2)) -> None:
+        """Stop the walls of ``axes``."""
+        for axis in axes:
+            self.control[axis] = AxisControl.FIXED
+        self.previous[:] = 0.0
+
+    def advance(self, wall_force: np.ndarray, wall_stiffness: np.ndarray, dt: float) -> None:
+        """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step."""
+        areas = self.areas()
+        lengths = self.lengths
+        step_limit = self.max_velocity * dt
+        inward = np.zeros(6)
+        for axis in range(3):
+            mode = self.control[axis]
+            if mode == AxisControl.STRAIN_RATE:
+                # d ln L = -rate dt, shared between the two walls
+                shift = 0.5 * lengths[axis] * (1.0 - np.exp(-self.strain_rate[axis] * dt))
+                inward[2 * axis] = inward[2 * axis + 1] = shift
+            elif mode == AxisControl.STRESS:
+                for w in (2 * axis, 2 * axis + 1):
+                    error = self.goal[axis] * areas[axis] - wall_force[w]
+                    if wall_stiffness[w] > 0.0:
+                        delta = error / wall_stiffness[w]
+                    else:
+                        delta = np.sign(error) * step_limit
+                    delta = min(max(delta, -step_limit), step_limit)
+                    inward[w] = (1.0 - self.stress_damping) * delta + self.memory * self.previous[w]
+                    self.previous[w] = inward[w]
+        self.lower += inward[0::2]
+        self.upper -= inward[1::2]
+        self.velocity = inward / dt
+
+    def state(self) -> dict:
+        """Servo state for checkpoints."""
+        return {"lower": self.lower.copy(), "upper": self.upper.copy(),
+                "previous": self.previous.copy(), "goal": self.goal.copy(),
+                "strain_rate": self.strain_rate.copy(),
+                "control": np.array([int(c) for c in self.control])}
