@@ -149,4 +149,4 @@ def write_packing(path: str | Path, centres: np.ndarray, radii: np.ndarray) -> N
     with open(path, "w") as f:
         f.write("# x y z r [m], warpdem\n")
         for x, r in zip(centres, radii):
-            f.write(f"{x[0]!r} {x[1]!r} {x[2]!r} {r!r}\n")
+            f.write(" ".join(repr(float(v)) for v in (*x, r)) + "\n")

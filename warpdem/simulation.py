@@ -181,16 +181,10 @@ class Simulation:
         for _ in range(count):
             self._step()
 
-    def _step(self) -> None:
+    def compute_forces(self) -> None:
+        """Contact and wall forces of the current positions; exact wall sums (collective)."""
         p = self.particles
         nl = self.neighbor
-        timers = self.timers
-        if self.needs_rebuild:
-            self.rebuild()
-        tick = time.perf_counter()
-        if self.domain.send_lists:
-            self.domain.refresh_ghosts(p)
-        t1 = time.perf_counter()
         self.wall_sum.zero_()
         wp.launch(
             compute_contact_forces, dim=p.owned_count,
@@ -203,7 +197,13 @@ class Simulation:
                      p.contact_number, self.wall_sum],
             device=self.device)
         sums = exact_sum(self.comm, self.wall_sum.numpy())
-        t2 = time.perf_counter()
+        self.wall_force = sums[0:6] * self.force_resolution
+        self.wall_stiffness = sums[6:12] * self.stiffness_resolution
+        self.wall_contacts = sums[12:18]
+
+    def integrate(self) -> float:
+        """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
+        p = self.particles
         self.status.zero_()
         wp.launch(integrate_leapfrog, dim=p.owned_count,
                   inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref,
@@ -211,14 +211,23 @@ class Simulation:
                   outputs=[p.position, p.velocity, p.angular_velocity, self.status],
                   device=self.device)
         status = self.status.numpy()
+        return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
+
+    def _step(self) -> None:
+        timers = self.timers
+        if self.needs_rebuild:
+            self.rebuild()
+        tick = time.perf_counter()
+        if self.domain.send_lists:
+            self.domain.refresh_ghosts(self.particles)
+        t1 = time.perf_counter()
+        self.compute_forces()
+        t2 = time.perf_counter()
+        local = self.integrate()
         t3 = time.perf_counter()
-        self.wall_force = sums[0:6] * self.force_resolution
-        self.wall_stiffness = sums[6:12] * self.stiffness_resolution
-        self.wall_contacts = sums[12:18]
         self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
-        local = math.sqrt(status[0]) if status[1] == 0.0 else math.inf
         moved = max_all(self.comm, local)
         if not math.isfinite(moved):
             raise UnstableError(f"non-finite position or velocity at step {self.step_count}")

@@ -97,11 +97,11 @@ def compute_contact_forces(
         ks = params.stiffness_ratio * kn
         w_a = angular_velocity[a]
         w_b = angular_velocity[b]
-        # relative velocity of b with respect to a at the contact, branch vectors from the
-        # sphere radii (YADE's avoidGranularRatcheting form)
-        v_rel = (velocity[b] + wp.cross(w_b, -radius[b] * n)) - (
-            velocity[a] + wp.cross(w_a, radius[a] * n)
-        )
+        # velocity of b relative to a at the contact point, which lies R - u/2 from each centre
+        # along n; with these branch vectors a rigid motion of the pair gives exactly zero
+        branch_a = (radius[a] - Real(0.5) * overlap) * n
+        branch_b = -(radius[b] - Real(0.5) * overlap) * n
+        v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
         du = (v_rel - wp.dot(v_rel, n) * n) * dt
         n_old = contact_normal[i, k]
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
@@ -134,10 +134,10 @@ def compute_contact_forces(
         m_total = moment + mt * n
         if i_is_a:
             f_i = f_i - f_b
-            t_i = t_i + wp.cross((radius[a] - Real(0.5) * overlap) * n, -f_b) - m_total
+            t_i = t_i + wp.cross(branch_a, -f_b) - m_total
         else:
             f_i = f_i + f_b
-            t_i = t_i + wp.cross(-(radius[b] - Real(0.5) * overlap) * n, f_b) + m_total
+            t_i = t_i + wp.cross(branch_b, f_b) + m_total
         magnitude_sum = magnitude_sum + wp.length(f_b)
         touching = touching + 1
     # walls 0..5 = x-, x+, y-, y+, z-, z+: frictionless planes, k_n = Y R

@@ -129,15 +129,16 @@ class NeighborList:
         grid = self.make_grid(lower, upper, 2.0 * r_max + self.skin)
         cells = grid.nx * grid.ny * grid.nz
         self._reserve_cells(cells)
-        self.cell_count.zero_()
-        self.cell_cursor.zero_()
-        wp.launch(kernels.count_cells, dim=total, inputs=[particles.position, grid],
-                  outputs=[self.cell_of, self.cell_count], device=self.device)
-        wp.utils.array_scan(self.cell_count, self.cell_start, inclusive=False)
-        wp.launch(kernels.fill_cells, dim=total, inputs=[self.cell_of, self.cell_start],
-                  outputs=[self.cell_cursor, self.cell_items], device=self.device)
         wp.copy(self.old_count, self.partner_count)
         while True:
+            # binning is redone after a regrowth, which reallocates the per-row arrays
+            self.cell_count.zero_()
+            self.cell_cursor.zero_()
+            wp.launch(kernels.count_cells, dim=total, inputs=[particles.position, grid],
+                      outputs=[self.cell_of, self.cell_count], device=self.device)
+            wp.utils.array_scan(self.cell_count, self.cell_start, inclusive=False)
+            wp.launch(kernels.fill_cells, dim=total, inputs=[self.cell_of, self.cell_start],
+                      outputs=[self.cell_cursor, self.cell_items], device=self.device)
             self.demand.zero_()
             old = self.current
             new = self.spare

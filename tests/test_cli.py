@@ -1,0 +1,79 @@
+"""Bad input exits 2 with one line naming the key, value and rule; nothing is written."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
+                          text=True, timeout=300, cwd=cwd)
+
+
+@pytest.mark.parametrize("assignment, fragment", [
+    ("sample.radius_mean=-1e-4", "sample.radius_mean = -0.0001: must be a positive radius"),
+    ("sample.box_porosity=1.2", "sample.box_porosity = 1.2: must be in (0, 1)"),
+    ("material.friction_angle_deg=90", "material.friction_angle_deg = 90.0: must be in [0, 90)"),
+    ("test.strain_rate=0", "test.strain_rate = 0.0: must be > 0"),
+    ("test.mode=shear", "test.mode = 'shear': must be 'compression' or 'extension'"),
+    ("material.frction_angle_deg=30", "did you mean 'friction_angle_deg'"),
+    ("sample.particles=100000000", "sample.particles = 100000000"),
+    ("sample.packing_file='nope.txt'", "file not found"),
+    ("run.device=gpu", "run.device = 'gpu'"),
+])
+def test_bad_input_exits_2_with_one_line(tmp_path, assignment, fragment):
+    """Reject one bad setting with exit 2, one line, no traceback, no output directory."""
+    out = tmp_path / "out"
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(out), "--set", assignment)
+    assert result.returncode == 2
+    lines = [line for line in result.stderr.splitlines() if "CUDA" not in line]
+    assert len(lines) == 1, result.stderr
+    assert fragment in lines[0]
+    assert "Traceback" not in result.stderr
+    assert not out.exists()
+
+
+def test_malformed_and_missing_config_files(tmp_path):
+    """Reject a malformed TOML file and a missing one with exit 2."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[test\nmode = 1")
+    for path, fragment in ((bad, "malformed TOML"), (tmp_path / "none.toml", "file not found")):
+        result = run_cli("triax", "--config", str(path), "--output-dir", str(tmp_path / "o"))
+        assert result.returncode == 2 and fragment in result.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_bad_packing_file(tmp_path):
+    """Reject a packing file with a malformed line, naming the line."""
+    packing = tmp_path / "p.txt"
+    packing.write_text("# x y z r\n0 0 0 1e-4\n1 2 three 4\n")
+    result = run_cli("triax", "--set", f"sample.packing_file='{packing}'", "--output-dir",
+                     str(tmp_path / "o"))
+    assert result.returncode == 2 and "line 3" in result.stderr
+
+
+def test_unknown_preset():
+    """Reject an unknown preset with a hint."""
+    result = run_cli("triax", "--preset", "quik")
+    assert result.returncode == 2 and "did you mean 'quick'" in result.stderr
+
+
+def test_too_many_particles_for_the_box():
+    """Refuse a cloud that cannot be placed: exit 2 naming the rule."""
+    result = run_cli("triax", "--preset", "tiny", "--set", "sample.cloud_porosity=0.41",
+                     "--set", "sample.box_porosity=0.40", "--output-dir", "/tmp/never-made")
+    assert result.returncode == 2 and "sample." in result.stderr
+
+
+def test_bench_prints_one_json_line():
+    """Print one JSON line with the documented keys."""
+    result = run_cli("bench", "--particles", "300", "--steps", "50")
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout.strip().splitlines()[-1])
+    for key in ("particles", "ranks", "steps", "dtype", "particle_steps_per_second",
+                "contacts_per_particle", "stage_seconds"):
+        assert key in record
+    assert record["particles"] == 300 and record["dtype"] == "float64"
+    assert record["contacts_per_particle"] > 2.5

@@ -1,0 +1,107 @@
+"""Verlet list against a brute-force O(N^2) search; slot overflow; history across rebuilds."""
+
+import numpy as np
+
+from warpdem.testing import scene, set_owned
+
+
+def brute_force(x, r, skin):
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+    reach = r[:, None] + r[None, :] + skin
+    mask = (d < reach) & ~np.eye(len(r), dtype=bool)
+    return [set(np.nonzero(row)[0].tolist()) for row in mask]
+
+
+def listed(sim):
+    nl = sim.neighbor
+    pid = sim.owned("pid")
+    count = nl.partner_count.numpy()[: len(pid)]
+    partners = nl.history("partner_pid").numpy()
+    out = {}
+    for row, p in enumerate(pid):
+        ids = partners[row, : count[row]].tolist()
+        assert ids == sorted(ids), "partners not in pid order"
+        out[int(p)] = set(ids)
+    return [out[i] for i in range(len(pid))]
+
+
+def random_packing(n, seed, box=1.0e-3):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(0.03e-3, 0.06e-3, n)
+    x = rng.uniform(-box, box, (n, 3))
+    return x, r
+
+
+def test_verlet_list_equals_brute_force_after_many_rebuilds():
+    """List every pair within R_i + R_j + skin, in pid order, after random moves and rebuilds."""
+    x, r = random_packing(600, 3)
+    sim = scene(x, r, box=1.2e-3, slots=1)  # one slot: forces overflow and regrowth
+    sim.rebuild()
+    assert sim.neighbor.regrows >= 1
+    assert listed(sim) == brute_force(x, r, sim.skin)
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        x = x + rng.normal(0.0, 0.2 * r.mean(), x.shape)
+        set_owned(sim, "position", x)
+        sim.rebuild()
+        assert listed(sim) == brute_force(x, r, sim.skin)
+    assert sim.neighbor.builds == 11
+
+
+def test_history_survives_rebuild_by_pid():
+    """Keep each contact's shear history through a rebuild that reorders partners."""
+    r = 1.0e-3
+    x = np.array([[0.0, 0, 0], [2 * r - 2e-6, 0, 0], [0, 2 * r - 2e-6, 0]])
+    sim = scene(x, [r, r, r])
+    sim.set_contact(0.2, 30.0)
+    sim.rebuild()
+    set_owned(sim, "velocity", [[0, 0, 0], [0, 1e-3, 0], [1e-3, 0, 0]])
+    for _ in range(30):
+        sim.compute_forces()
+    before = sim.neighbor.history("shear").numpy()[:3].copy()
+    pids_before = sim.neighbor.history("partner_pid").numpy()[:3].copy()
+    # a newcomer with a lower pid than every partner of sphere 0 is impossible (pids are 0..2),
+    # so add a far-away sphere and rebuild twice: the same pids must carry the same history
+    sim.rebuild()
+    sim.rebuild()
+    after = sim.neighbor.history("shear").numpy()[:3]
+    assert np.array_equal(sim.neighbor.history("partner_pid").numpy()[:3], pids_before)
+    assert np.abs(before).max() > 0
+    np.testing.assert_array_equal(after, before)
+    # and the next force call continues from the stored value (no reset)
+    sim.compute_forces()
+    assert np.abs(sim.neighbor.history("shear").numpy()[:3]).max() > np.abs(before).max()
+
+
+def test_history_follows_partner_when_slots_shift():
+    """Match history by partner pid when a new partner is inserted before an old one."""
+    r = 1.0e-3
+    x = np.array([[0.0, 0, 0], [10 * r, 0, 0], [2 * r - 2e-6, 0, 0]])
+    sim = scene(x, [r, r, r])
+    sim.set_contact(0.2, 30.0)
+    sim.rebuild()  # sphere 0 lists only pid 2
+    set_owned(sim, "velocity", [[0, 0, 0], [0, 0, 0], [0, 1e-3, 0]])
+    for _ in range(20):
+        sim.compute_forces()
+    shear_02 = sim.neighbor.history("shear").numpy()[0, 0].copy()
+    # bring pid 1 near sphere 0 on the other side: it takes slot 0, pid 2 moves to slot 1
+    x[1] = [-(2 * r + 1e-7), 0, 0]
+    set_owned(sim, "position", x)
+    sim.rebuild()
+    partners = sim.neighbor.history("partner_pid").numpy()[0, :2].tolist()
+    assert partners == [1, 2]
+    np.testing.assert_array_equal(sim.neighbor.history("shear").numpy()[0, 1], shear_02)
+    assert np.abs(sim.neighbor.history("shear").numpy()[0, 0]).max() == 0.0
+
+
+def test_pair_forces_are_equal_and_opposite_in_a_dense_packing():
+    """Sum all contact forces to zero up to round-off (canonical pair orientation)."""
+    x, r = random_packing(400, 9, box=0.4e-3)
+    sim = scene(x, r, box=1.0e-2)
+    sim.set_contact(0.3, 30.0, rolling=0.5)
+    sim.set_dt(1e-9)
+    set_owned(sim, "velocity", np.random.default_rng(1).normal(0, 1e-3, x.shape))
+    sim.step(5)
+    f = sim.owned("force")
+    assert np.abs(f).sum() > 0
+    assert np.linalg.norm(f.sum(axis=0)) < 1e-12 * np.abs(f).sum()

@@ -1,0 +1,136 @@
+"""Small triaxial tests through the CLI and in-process: files, servo, dilatancy, trends."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from warpdem.apps.triax import SHEAR, Triaxial
+from warpdem.config import load_config
+from warpdem.io.results import CURVE_COLUMNS, read_results
+
+SUMMARY_KEYS = ["mode", "confining_pressure", "particles", "ranks", "steps", "wall_time_s",
+                "porosity_initial", "young_modulus", "young_modulus_50", "poisson_ratio",
+                "peak_friction_angle_deg", "dilatancy_angle_deg", "inertial_number",
+                "stiffness_number", "particle_steps_per_second"]
+SERIES_KEYS = ["step", "time", "phase", "axial_strain", "volumetric_strain", "stress_xx",
+               "stress_yy", "stress_zz", "deviator_stress", "mean_stress", "porosity",
+               "coordination_number", "unbalanced_force", "kinetic_energy", "wall_lower",
+               "wall_upper", "wall_force"]
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
+                          text=True, timeout=600, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def compression(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compression")
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(out),
+                     "--set", "output.plots=true")
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_compression_writes_documented_files(compression):
+    """Write config.toml, summary.json, results.h5, curves.csv and plots with their keys."""
+    out, result = compression
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(SUMMARY_KEYS) <= set(summary)
+    assert summary["mode"] == "compression" and summary["particles"] == 300
+    series, final, attrs = read_results(out / "results.h5")
+    assert set(SERIES_KEYS) <= set(series)
+    assert np.array_equal(final["pid"], np.arange(300))
+    assert final["position"].shape == (300, 3)
+    assert "[material]" in attrs["config"]
+    header = (out / "curves.csv").read_text().splitlines()[0].split(",")
+    assert header == CURVE_COLUMNS
+    assert (out / "plots" / "response.png").stat().st_size > 1000
+    assert load_config(out / "config.toml") == load_config(preset="tiny", assignments=[
+        "output.plots=true"])
+    assert "peak friction angle" in result.stdout
+
+
+def test_servo_holds_lateral_stress_and_sample_contracts_then_dilates(compression):
+    """Hold sigma_xx, sigma_yy near sigma_r in shear; contract first, then dilate."""
+    out, _ = compression
+    series, _, _ = read_results(out / "results.h5")
+    shear = series["phase"] == SHEAR
+    for key in ("stress_xx", "stress_yy"):
+        error = np.abs(series[key][shear] - 1.0e5) / 1.0e5
+        assert error.mean() < 0.03 and error.max() < 0.08, key
+    ev = series["volumetric_strain"][shear]
+    peak = int(np.argmax(ev))
+    assert ev[peak] > 0, "no initial contraction"
+    assert ev[-1] < ev[peak] - 1e-3, "no dilation after the contraction"
+    q = series["deviator_stress"][shear]
+    assert q.max() > 0.5e5
+
+
+def test_extension_runs_and_unloads_axially(tmp_path):
+    """Run the extension test: axial stress falls below sigma_r, axial strain negative."""
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(tmp_path),
+                     "--set", "test.mode=extension")
+    assert result.returncode == 0, result.stderr
+    series, _, _ = read_results(tmp_path / "results.h5")
+    shear = series["phase"] == SHEAR
+    assert series["axial_strain"][shear][-1] < -0.04
+    assert series["deviator_stress"][shear].min() < -0.3e5
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["mode"] == "extension" and summary["peak_friction_angle_deg"] > 10
+
+
+def peak_friction(**material):
+    sets = [f"material.{k}={v}" for k, v in material.items()]
+    config = load_config(preset="tiny", assignments=sets + ["test.axial_strain=0.04"])
+    return Triaxial(config, MPI.COMM_SELF).run()["peak_friction_angle_deg"]
+
+
+def test_peak_friction_grows_with_particle_friction():
+    """Raise phi_m when the inter-particle friction angle goes from 5 to 40 degrees."""
+    low = peak_friction(friction_angle_deg=5.0)
+    high = peak_friction(friction_angle_deg=40.0)
+    assert high > low + 3.0, (low, high)
+
+
+def test_peak_friction_grows_with_rolling_stiffness():
+    """Raise phi_m when alpha_r goes from 0 to 1.5 (paper Figure 11)."""
+    low = peak_friction(rolling_stiffness=0.0)
+    high = peak_friction(rolling_stiffness=1.5)
+    assert high > low + 1.0, (low, high)
+
+
+def test_imported_packing_text_and_h5(tmp_path, compression):
+    """Import a packing as 'x y z r' text and from results.h5; box fitted around it."""
+    out, _ = compression
+    _, final, _ = read_results(out / "results.h5")
+    text = tmp_path / "packing.txt"
+    from warpdem.packing import write_packing
+    write_packing(text, final["position"], final["radius"])
+    for source in (text, out / "results.h5"):
+        target = tmp_path / source.suffix[1:]
+        result = run_cli("triax", "--preset", "tiny", "--output-dir", str(target),
+                         "--set", f"sample.packing_file='{source}'",
+                         "--set", "test.axial_strain=0.01")
+        assert result.returncode == 0, result.stderr
+        summary = json.loads((target / "summary.json").read_text())
+        assert summary["particles"] == 300
+        assert "imported" in result.stderr
+
+
+def test_analyze_recomputes_summary(compression, tmp_path):
+    """Recompute the summary values from results.h5 with `analyze DIR`."""
+    out, _ = compression
+    result = run_cli("analyze", str(out), "--elastic-strain", "0.003")
+    assert result.returncode == 0, result.stderr
+    values = json.loads(result.stdout)
+    assert values["peak_friction_angle_deg"] == pytest.approx(
+        json.loads((out / "summary.json").read_text())["peak_friction_angle_deg"])
+    assert run_cli("analyze", str(tmp_path)).returncode == 2
+
+

@@ -1,0 +1,37 @@
+"""Helpers shared by tests/ and mpi/: tiny scenes and collective assertions."""
+
+import numpy as np
+from mpi4py import MPI
+
+from warpdem.simulation import Simulation
+
+
+def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2,
+          damping=0.0, comm=None, slots=16, velocities=None, angular_velocities=None,
+          lower=None, upper=None) -> Simulation:
+    """A Simulation of the given spheres in a box (far walls unless ``lower``/``upper``)."""
+    radii = np.asarray(radii, dtype=np.float64)
+    positions = np.asarray(positions, dtype=np.float64)
+    lower = -np.full(3, box) if lower is None else np.asarray(lower, dtype=np.float64)
+    upper = np.full(3, box) if upper is None else np.asarray(upper, dtype=np.float64)
+    sim = Simulation(comm or MPI.COMM_SELF, young, density, lower, upper,
+                     skin=skin_ratio * float(radii.mean()), damping=damping, slots=slots,
+                     force_scale=young * float(radii.mean()) ** 2)
+    sim.load(np.arange(len(radii), dtype=np.int64), positions, radii,
+             None if velocities is None else np.asarray(velocities, dtype=np.float64),
+             None if angular_velocities is None else np.asarray(angular_velocities,
+                                                                dtype=np.float64))
+    sim.set_dt(0.01 * float(radii.min()) * np.sqrt(density / young))
+    return sim
+
+
+def set_owned(sim: Simulation, name: str, values) -> None:
+    """Overwrite a field of the owned rows (host-side, for kinematic tests)."""
+    sim.particles.set_rows(name, np.asarray(values, dtype=np.float64))
+
+
+def assert_on_all_ranks(comm: MPI.Comm, ok: bool, message: str) -> None:
+    """Collective assertion: fails on every rank when it fails on one."""
+    oks = comm.allgather(bool(ok))
+    if not all(oks):
+        raise AssertionError(f"{message} (failed on ranks {[i for i, v in enumerate(oks) if not v]})")
