@@ -88,10 +88,15 @@ def main(argv: list[str] | None = None) -> int:
         return _analyze(args)
     comm = _comm()
     _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
+    command = _triax if args.command == "triax" else _bench
+    return guarded(comm, lambda: command(args, comm))
+
+
+def guarded(comm, body) -> int:
+    """Run ``body()`` on every rank: ConfigError -> exit 2 (rank 0 prints it); any other
+    exception is logged on its rank and aborts every rank, so a job never hangs."""
     try:
-        if args.command == "triax":
-            return _triax(args, comm)
-        return _bench(args, comm)
+        return body()
     except ConfigError as error:
         return _fail(str(error)) if comm.rank == 0 else EXIT_INPUT
     except Exception:

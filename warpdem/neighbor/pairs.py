@@ -180,8 +180,10 @@ class NeighborList:
     def set_host_rows(self, data: dict[str, np.ndarray], start: int = 0) -> None:
         """Write slot rows (as from ``host_rows``) at rows [start, start + len)."""
         count = len(data["partner_count"])
+        if count == 0:
+            return
         stop = start + count
-        width = data["partner_pid"].shape[1] if count else 0
+        width = data["partner_pid"].shape[1]
         if width > self.slots:
             self.reserve(self.capacity, width)
         for name, array in self.current.items():

@@ -52,7 +52,10 @@ class Domain:
         self.coords = self.cart.Get_coords(comm.rank)
         self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
         self.send_lists: list[tuple[int, np.ndarray, int, np.ndarray]] = []
-        self.ghost_counts: list[int] = []
+        self.migrated = 0
+        """Particles this rank has sent to another owner so far."""
+        self.migrated_with_history = 0
+        """Of those, particles that carried non-zero shear history."""
 
     def close(self) -> None:
         self.cart.Free()
@@ -119,6 +122,11 @@ class Domain:
                                          source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
                 if got is not None:
                     arrived.append(got)
+            self.migrated += len(go_down) + len(go_up)
+            for packet in (packets.get(lower_rank), packets.get(upper_rank)):
+                if packet is not None and len(packet["pid"]):
+                    loaded = np.abs(packet["shear"]).reshape(len(packet["pid"]), -1).max(axis=1)
+                    self.migrated_with_history += int(np.count_nonzero(loaded))
             if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
                 continue
             kept = self._pack(particles, neighbor, stay)
@@ -182,18 +190,20 @@ class Domain:
 
     def refresh_ghosts(self, particles: Particles) -> None:
         """Copy the FORWARD fields of every ghost from its owner (same order as the build)."""
+        views = [particles.arrays[name].numpy().reshape(particles.capacity, -1)
+                 for name in FORWARD_FIELDS]
+        widths = [v.shape[1] for v in views]
+        columns = sum(widths)
         for dest, rows, source, recv_rows in self.send_lists:
-            views = [particles.arrays[name].numpy() for name in FORWARD_FIELDS]
-            send = np.concatenate([v[rows].reshape(len(rows), -1) for v in views], axis=1) \
-                if dest >= 0 else np.zeros((0, 9))
-            recv = np.empty((len(recv_rows), send.shape[1] if len(rows) or dest >= 0 else 9))
-            self.cart.Sendrecv(np.ascontiguousarray(send),
-                               dest=dest if dest >= 0 else MPI.PROC_NULL,
+            send = np.empty((len(rows), columns))
+            recv = np.empty((len(recv_rows), columns))
+            column = 0
+            for v, width in zip(views, widths):
+                send[:, column:column + width] = v[rows]
+                column += width
+            self.cart.Sendrecv(send, dest=dest if dest >= 0 else MPI.PROC_NULL,
                                recvbuf=recv, source=source if source >= 0 else MPI.PROC_NULL)
-            if len(recv_rows):
-                column = 0
-                for v in views:
-                    width = 3 if v.ndim == 2 else 1
-                    block = recv[:, column:column + width]
-                    v[recv_rows] = block if width == 3 else block[:, 0]
-                    column += width
+            column = 0
+            for v, width in zip(views, widths):
+                v[recv_rows] = recv[:, column:column + width]
+                column += width

@@ -1,0 +1,84 @@
+"""MPI invariants: pid set and single ownership across migrations; history carried over."""
+
+import numpy as np
+from mpi4py import MPI
+
+from warpdem.apps.triax import Triaxial
+from warpdem.config import load_config
+from warpdem.testing import assert_on_all_ranks
+
+
+def all_pids(comm, sim):
+    return np.sort(np.concatenate(comm.allgather(sim.owned("pid"))))
+
+
+def test_migration_keeps_each_pid_once():
+    """Keep the global pid set and own every particle exactly once after every migration."""
+    comm = MPI.COMM_WORLD
+    config = load_config(preset="tiny", assignments=["test.axial_strain=0.01"])
+    test = Triaxial(config, comm)
+    test.generate()
+    sim = test.sim
+    expected = np.arange(300)
+    test.expand()
+    builds = sim.neighbor.builds
+    for _ in range(40):
+        sim.step(50)
+        if sim.needs_rebuild:
+            sim.rebuild()
+            pids = all_pids(comm, sim)
+            assert_on_all_ranks(comm, np.array_equal(pids, expected), "pid set changed")
+    assert_on_all_ranks(comm, sim.neighbor.builds > builds, "no rebuild happened")
+    migrated = comm.allreduce(sim.domain.migrated, op=MPI.SUM)
+    ghosts = comm.allreduce(sim.particles.ghost_count, op=MPI.SUM)
+    assert_on_all_ranks(comm, migrated > 0, "no particle migrated: the test shows nothing")
+    assert_on_all_ranks(comm, ghosts > 0, "no ghosts")
+
+
+def sheared_sample(comm):
+    """Tiny sample: 2,000 expansion steps, then 2,000 steps of fast frictional compression."""
+    config = load_config(preset="tiny")
+    test = Triaxial(config, comm)
+    test.generate()
+    sim = test.sim
+    for _ in range(2000):
+        sim.scale_radii(1.0 + (1e5 - float(np.mean(test.stresses()))) / 1e5 * 1e-3)
+        sim.step()
+    sim.set_contact(0.1, 30.0, rolling=0.6)
+    sim.walls.set_stress((0, 1), 1e5)
+    sim.walls.set_strain_rate(2, 2000.0)
+    sim.step(2000)
+    return sim
+
+
+def history_by_pair(sim):
+    """{(pid, partner pid): (shear, rolling)} of every touching pair, gathered."""
+    nl = sim.neighbor
+    count = nl.partner_count.numpy()
+    out = {}
+    for row, p in enumerate(sim.owned("pid")):
+        for k in range(count[row]):
+            shear = nl.history("shear").numpy()[row, k]
+            if np.any(shear != 0):
+                key = (int(p), int(nl.history("partner_pid").numpy()[row, k]))
+                out[key] = (tuple(shear), tuple(nl.history("rolling").numpy()[row, k]))
+    merged = {}
+    for part in sim.comm.allgather(out):
+        merged.update(part)
+    return merged
+
+
+def test_history_of_migrating_particles_is_carried_over():
+    """Keep contact history bit-identical to one rank while loaded particles change owner."""
+    comm = MPI.COMM_WORLD
+    parallel = sheared_sample(comm)
+    moved = comm.allreduce(parallel.domain.migrated_with_history, op=MPI.SUM)
+    assert_on_all_ranks(comm, comm.size == 1 or moved > 0,
+                        "no particle with history migrated: the test shows nothing")
+    serial = sheared_sample(MPI.COMM_SELF)
+    a, b = history_by_pair(serial), history_by_pair(parallel)
+    assert_on_all_ranks(comm, len(a) > 100, "too few loaded contacts")
+    assert_on_all_ranks(comm, a == b, "contact history differs from the one-rank run")
+    same = np.array_equal(serial.gather(["position"])["position"],
+                          parallel.gather(["position"])["position"])
+    assert_on_all_ranks(comm, same, "positions differ from the one-rank run")
