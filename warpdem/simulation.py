@@ -292,7 +292,7 @@ class Simulation:
             else {"pid": np.sort(pid)}
         for name in names:
             values = self.owned(name)
-            columns = values.reshape(len(values), -1)
+            columns = values.reshape(len(values), int(np.prod(values.shape[1:])))
             rows = gather_by_pid(self.comm, pid, columns)
             out[name] = rows.reshape((-1,) + values.shape[1:])
         return out

@@ -111,6 +111,7 @@ class Triaxial:
         sim.set_contact(m.stiffness_ratio, m.generation_friction_angle_deg)
         sim.load(np.arange(len(radii), dtype=np.int64), centres, radii)
         self.sim = sim
+        sim.domain.check_width(lower, upper, sim.halo)
         self._set_dt()
         log.info("generate: %d spheres, box %.4g x %.4g x %.4g mm, %s, dt %.3g s, %d ranks %s",
                  len(radii), *(1e3 * (upper - lower)),

@@ -35,7 +35,8 @@ def gather_by_pid(comm: MPI.Comm, pid: np.ndarray, columns: np.ndarray) -> np.nd
 
 def ordered_sum(comm: MPI.Comm, pid: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """Column sums over all owned particles of all ranks, in ascending pid order [k]."""
-    columns = np.asarray(columns, dtype=np.float64).reshape(len(pid), -1)
+    columns = np.asarray(columns, dtype=np.float64)
+    columns = columns.reshape(len(pid), columns.shape[1] if columns.ndim > 1 else 1)
     rows = gather_by_pid(comm, pid, columns)
     # fsum is correctly rounded, so the result does not even depend on the order
     return np.array([math.fsum(rows[:, c]) for c in range(columns.shape[1])])

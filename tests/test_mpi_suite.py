@@ -1,0 +1,77 @@
+"""Launch the MPI programs of mpi/ under mpiexec with a timeout, so a hang fails."""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from warpdem.io.results import read_results
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMEOUT = 420
+
+
+def mpiexec() -> str:
+    local = Path(sys.executable).with_name("mpiexec")
+    found = str(local) if local.exists() else shutil.which("mpiexec")
+    if not found:
+        pytest.fail("mpiexec not found: install the project (the mpich wheel provides it)")
+    return found
+
+
+def launch(ranks: int, *args, timeout=TIMEOUT):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               PYTHONUNBUFFERED="1")
+    command = [mpiexec(), "-n", str(ranks), sys.executable, *args]
+    try:
+        return subprocess.run(command, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                              env=env)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{' '.join(command)} did not finish in {timeout} s (hang?)")
+
+
+@pytest.mark.parametrize("ranks", [2, 4])
+def test_mpi_programs(ranks):
+    """Run mpi/ (migration, history) on 2 and 4 ranks."""
+    result = launch(ranks, "-m", "pytest", "mpi", "-q", "-p", "no:cacheprovider")
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+
+
+def test_triax_is_bit_identical_on_1_to_4_ranks(tmp_path):
+    """Give identical results.h5 series and final state on 1, 2, 3 and 4 ranks."""
+    runs = {}
+    for ranks in (1, 2, 3, 4):
+        out = tmp_path / f"p{ranks}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                        str(out), "--set", "test.axial_strain=0.03")
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs[ranks] = read_results(out / "results.h5")
+    series, final, _ = runs[1]
+    assert len(series["step"]) > 100
+    for ranks in (2, 3, 4):
+        other_series, other_final, attrs = runs[ranks]
+        assert attrs["ranks"] == ranks
+        for name, values in series.items():
+            assert np.array_equal(values, other_series[name]), f"{name} differs on {ranks} ranks"
+        for name, values in final.items():
+            assert np.array_equal(values, other_final[name]), f"final {name} differs on {ranks}"
+
+
+def test_a_rank_that_raises_aborts_the_job():
+    """Abort every rank when one raises, within the timeout, with the message printed."""
+    result = launch(3, str(ROOT / "mpi" / "raise_on_rank.py"), timeout=120)
+    assert result.returncode != 0
+    assert "deliberate failure on rank 1" in result.stderr
+
+
+def test_more_ranks_than_the_sample_can_feed_exits_2(tmp_path):
+    """Refuse 6 ranks for 10 particles with exit 2 and one clear line."""
+    result = launch(6, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                    str(tmp_path / "out"), "--set", "sample.particles=10", timeout=200)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "narrower than the halo" in result.stderr
+    assert not (tmp_path / "out").exists()
