@@ -212,7 +212,7 @@ class RunConfig:
     """dt = dt_factor min(R) sqrt(rho / Y) [-] (the paper's half P-wave time)."""
     damping: float = 0.2
     """Global damping lambda [-] (YADE NewtonIntegrator)."""
-    skin_factor: float = 0.2
+    skin_factor: float = 0.1
     """Verlet skin over the mean radius [-]."""
     progress_interval: int = 5000
     """Steps between progress lines [-]."""

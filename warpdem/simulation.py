@@ -19,7 +19,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
-from warpdem.contact.kernels import ContactParams, compute_contact_forces
+from warpdem.contact.kernels import ContactParams, compute_contact_forces, measure_contacts
 from warpdem.integrate.kernels import integrate_leapfrog, scale_radii
 from warpdem.neighbor.pairs import NeighborList
 from warpdem.parallel.domain import Domain
@@ -87,6 +87,7 @@ class Simulation:
         self.radius_growth = 0.0
         self.r_max = 0.0
         self.needs_rebuild = True
+        self._launches = None
         self.timers = {"neighbor": 0.0, "halo": 0.0, "forces": 0.0, "integrate": 0.0,
                        "walls": 0.0}
 
@@ -98,6 +99,7 @@ class Simulation:
 
     def set_dt(self, dt: float) -> None:
         self.params.dt = float(dt)
+        self._launches = None
 
     def set_contact(self, stiffness_ratio: float, friction_deg: float, rolling: float = 0.0,
                     rolling_plastic: float = math.inf, twisting: float = 0.0) -> None:
@@ -107,6 +109,7 @@ class Simulation:
         self.params.rolling_stiffness = float(rolling)
         self.params.rolling_plastic = -1.0 if math.isinf(rolling_plastic) else float(rolling_plastic)
         self.params.twisting_stiffness = float(twisting)
+        self._launches = None
 
     def load(self, pid: np.ndarray, position: np.ndarray, radius: np.ndarray,
              velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None):
@@ -139,6 +142,7 @@ class Simulation:
         r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
         self.stiffness_resolution = self.params.young * max(r_mean, 1e-300) * 2.0**-FIXED_POINT_BITS
         self.needs_rebuild = True
+        self._launches = None
 
     def global_count(self) -> int:
         return self.comm.allreduce(self.particles.owned_count, op=MPI.SUM)
@@ -167,6 +171,7 @@ class Simulation:
         self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
+        self._launches = None
         self.timers["neighbor"] += time.perf_counter() - tick
 
     def scale_radii(self, factor: float) -> None:
@@ -181,21 +186,40 @@ class Simulation:
         for _ in range(count):
             self._step()
 
-    def compute_forces(self) -> None:
-        """Contact and wall forces of the current positions; exact wall sums (collective)."""
+    def _record(self) -> dict:
+        """Recorded launches of the step kernels (argument packing done once, WARP_CPU_NOTES);
+        re-recorded whenever an array or a constant parameter changes."""
+        if self._launches is not None:
+            return self._launches
         p = self.particles
         nl = self.neighbor
-        self.wall_sum.zero_()
-        wp.launch(
-            compute_contact_forces, dim=p.owned_count,
+        history = nl.current
+        owned = p.owned_count
+        forces = wp.launch(
+            compute_contact_forces, dim=owned,
             inputs=[p.position, p.velocity, p.angular_velocity, p.radius, p.pid, nl.partner_row,
                     nl.partner_count, self.params, Vec3(*self.walls.lower),
                     Vec3(*self.walls.upper), Real(self.force_resolution),
                     Real(self.stiffness_resolution)],
-            outputs=[nl.current["shear"], nl.current["rolling"], nl.current["twisting"],
-                     nl.current["contact_normal"], p.force, p.torque, p.contact_force_sum,
-                     p.contact_number, self.wall_sum],
-            device=self.device)
+            outputs=[history["shear"], history["rolling"], history["twisting"],
+                     history["contact_normal"], p.force, p.torque, self.wall_sum],
+            device=self.device, record_cmd=True)
+        integrate = wp.launch(
+            integrate_leapfrog, dim=owned,
+            inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(self.damping),
+                    self.params.dt],
+            outputs=[p.position, p.velocity, p.angular_velocity, self.status],
+            device=self.device, record_cmd=True)
+        self._launches = {"forces": forces, "integrate": integrate}
+        return self._launches
+
+    def compute_forces(self) -> None:
+        """Contact and wall forces of the current positions; exact wall sums (collective)."""
+        forces = self._record()["forces"]
+        forces.set_param_by_name("wall_lo", Vec3(*self.walls.lower))
+        forces.set_param_by_name("wall_hi", Vec3(*self.walls.upper))
+        self.wall_sum.zero_()
+        forces.launch()
         sums = exact_sum(self.comm, self.wall_sum.numpy())
         self.wall_force = sums[0:6] * self.force_resolution
         self.wall_stiffness = sums[6:12] * self.stiffness_resolution
@@ -203,13 +227,8 @@ class Simulation:
 
     def integrate(self) -> float:
         """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
-        p = self.particles
         self.status.zero_()
-        wp.launch(integrate_leapfrog, dim=p.owned_count,
-                  inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref,
-                          Real(self.damping), self.params.dt],
-                  outputs=[p.position, p.velocity, p.angular_velocity, self.status],
-                  device=self.device)
+        self._record()["integrate"].launch()
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
@@ -253,6 +272,12 @@ class Simulation:
         coordination_number: 2 contacts / particles; kinetic_energy: translational plus
         rotational [J]; solid_volume [m^3].
         """
+        p = self.particles
+        nl = self.neighbor
+        wp.launch(measure_contacts, dim=p.owned_count,
+                  inputs=[p.position, p.radius, nl.partner_row, nl.partner_count,
+                          nl.current["shear"], self.params.young],
+                  outputs=[p.contact_force_sum, p.contact_number], device=self.device)
         pid = self.owned("pid")
         f = self.owned("force")
         v = self.owned("velocity")

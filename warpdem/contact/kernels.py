@@ -61,16 +61,12 @@ def compute_contact_forces(
     contact_normal: wp.array2d(dtype=Vec3),
     force: wp.array(dtype=Vec3),
     torque: wp.array(dtype=Vec3),
-    contact_force_sum: wp.array(dtype=Real),
-    contact_number: wp.array(dtype=wp.int32),
     wall_sum: wp.array(dtype=wp.int64),
 ):
     i = wp.tid()
     zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
     f_i = zero
     t_i = zero
-    magnitude_sum = Real(0.0)
-    touching = int(0)
     count = wp.min(partner_count[i], partner_row.shape[1])
     dt = params.dt
     for k in range(count):
@@ -91,7 +87,7 @@ def compute_contact_forces(
             twisting[i, k] = Real(0.0)
             contact_normal[i, k] = zero
             continue
-        n = d / distance
+        n = d * (Real(1.0) / distance)
         kn = normal_stiffness(radius[a], radius[b], params.young)
         fn = kn * overlap
         ks = params.stiffness_ratio * kn
@@ -138,8 +134,6 @@ def compute_contact_forces(
         else:
             f_i = f_i + f_b
             t_i = t_i + wp.cross(branch_b, f_b) + m_total
-        magnitude_sum = magnitude_sum + wp.length(f_b)
-        touching = touching + 1
     # walls 0..5 = x-, x+, y-, y+, z-, z+: frictionless planes, k_n = Y R
     x = position[i]
     r = radius[i]
@@ -163,5 +157,32 @@ def compute_contact_forces(
                 wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
     force[i] = f_i
     torque[i] = t_i
-    contact_force_sum[i] = magnitude_sum
+
+
+@wp.kernel(enable_backward=False)
+def measure_contacts(
+    position: wp.array(dtype=Vec3),
+    radius: wp.array(dtype=Real),
+    partner_row: wp.array2d(dtype=wp.int32),
+    partner_count: wp.array(dtype=wp.int32),
+    shear: wp.array2d(dtype=Vec3),
+    young: Real,
+    # outputs
+    contact_force_sum: wp.array(dtype=Real),
+    contact_number: wp.array(dtype=wp.int32),
+):
+    """Per owned particle: number of touching partners and sum of |F_n n + F_s| [N], from the
+    current positions and stored shear (diagnostics only, at record intervals)."""
+    i = wp.tid()
+    total = Real(0.0)
+    touching = int(0)
+    for k in range(wp.min(partner_count[i], partner_row.shape[1])):
+        j = partner_row[i, k]
+        overlap = radius[i] + radius[j] - wp.length(position[j] - position[i])
+        if overlap > Real(0.0):
+            fn = normal_stiffness(radius[i], radius[j], young) * overlap
+            fs = shear[i, k]
+            total = total + wp.sqrt(fn * fn + wp.dot(fs, fs))
+            touching = touching + 1
+    contact_force_sum[i] = total
     contact_number[i] = touching
