@@ -274,6 +274,9 @@ class Simulation:
         """
         p = self.particles
         nl = self.neighbor
+        if self.domain.send_lists:
+            # ghosts must be at the owned rows' time level (idempotent: the next step repeats it)
+            self.domain.refresh_ghosts(p)
         wp.launch(measure_contacts, dim=p.owned_count,
                   inputs=[p.position, p.radius, nl.partner_row, nl.partner_count,
                           nl.current["shear"], self.params.young],

@@ -19,14 +19,18 @@ raised on every rank at the same rebuild.
 """
 
 import numpy as np
+import warp as wp
 from mpi4py import MPI
 
 from warpdem.neighbor.pairs import NeighborList
+from warpdem.parallel.kernels import pack_halo, unpack_halo
 from warpdem.state import PARTICLE_FIELDS, Particles, Role
+from warpdem.types import Real
 
 EXCHANGE_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.EXCHANGE]
 BORDER_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.BORDER]
 FORWARD_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.FORWARD]
+assert FORWARD_FIELDS == ["position", "velocity", "angular_velocity"], "halo kernels pack these"
 
 
 class DecompositionError(RuntimeError):
@@ -52,6 +56,7 @@ class Domain:
         self.coords = self.cart.Get_coords(comm.rank)
         self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
         self.send_lists: list[tuple[int, np.ndarray, int, np.ndarray]] = []
+        self._refresh_plan = None
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
@@ -158,6 +163,7 @@ class Domain:
     def build_ghosts(self, particles: Particles, lower, upper, halo: float) -> None:
         """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour."""
         self.send_lists = []
+        self._refresh_plan = None
         particles.ghost_count = 0
         if self.comm.size == 1:
             return
@@ -188,22 +194,37 @@ class Domain:
                     particles.ghost_count += count
                 self.send_lists.append((dest, rows, source, np.arange(start, start + count)))
 
-    def refresh_ghosts(self, particles: Particles) -> None:
-        """Copy the FORWARD fields of every ghost from its owner (same order as the build)."""
-        views = [particles.arrays[name].numpy().reshape(particles.capacity, -1)
-                 for name in FORWARD_FIELDS]
-        widths = [v.shape[1] for v in views]
-        columns = sum(widths)
+    def _record_refresh(self, particles: Particles) -> list:
+        """Per send list: recorded pack/unpack launches and their buffers (made once per build)."""
+        device = particles.device
+        plan = []
         for dest, rows, source, recv_rows in self.send_lists:
-            send = np.empty((len(rows), columns))
-            recv = np.empty((len(recv_rows), columns))
-            column = 0
-            for v, width in zip(views, widths):
-                send[:, column:column + width] = v[rows]
-                column += width
-            self.cart.Sendrecv(send, dest=dest if dest >= 0 else MPI.PROC_NULL,
-                               recvbuf=recv, source=source if source >= 0 else MPI.PROC_NULL)
-            column = 0
-            for v, width in zip(views, widths):
-                v[recv_rows] = recv[:, column:column + width]
-                column += width
+            send = wp.zeros((len(rows), 9), dtype=Real, device=device)
+            recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
+            index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32, device=device)
+            pack = wp.launch(pack_halo, dim=len(rows),
+                             inputs=[index, particles.position, particles.velocity,
+                                     particles.angular_velocity],
+                             outputs=[send], device=device, record_cmd=True)
+            first = int(recv_rows[0]) if len(recv_rows) else 0
+            unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
+                               outputs=[particles.position, particles.velocity,
+                                        particles.angular_velocity],
+                               device=device, record_cmd=True)
+            plan.append((dest, source, pack if len(rows) else None, send, index,
+                         unpack if len(recv_rows) else None, recv))
+        return plan
+
+    def refresh_ghosts(self, particles: Particles) -> None:
+        """Copy the FORWARD fields of every ghost from its owner (same order as the build):
+        per send list a pack kernel, one Sendrecv of 9 floats per row, an unpack kernel."""
+        if self._refresh_plan is None:
+            self._refresh_plan = self._record_refresh(particles)
+        for dest, source, pack, send, _, unpack, recv in self._refresh_plan:
+            if pack is not None:
+                pack.launch()
+            self.cart.Sendrecv(send.numpy(), dest=dest if dest >= 0 else MPI.PROC_NULL,
+                               recvbuf=recv.numpy(),
+                               source=source if source >= 0 else MPI.PROC_NULL)
+            if unpack is not None:
+                unpack.launch()
