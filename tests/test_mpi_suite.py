@@ -75,3 +75,15 @@ def test_more_ranks_than_the_sample_can_feed_exits_2(tmp_path):
     assert result.returncode == 2, result.stderr[-2000:]
     assert "narrower than the halo" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):
+    """Load the 2-rank series: one piece per rank per frame, joined by the .pvtu files."""
+    from warpdem.testing_vtk import check_series
+
+    result = launch(2, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                    str(tmp_path), "--set", "output.vtk_interval=4000", "--set",
+                    "test.axial_strain=0.01")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert check_series(tmp_path / "vtk", 300) >= 3
+    assert (tmp_path / "vtk" / "particles_00000_0001.vtu").exists()

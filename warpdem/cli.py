@@ -135,7 +135,7 @@ def _triax(args, comm) -> int:
     from warpdem.simulation import UnstableError
 
     out = Path(args.output_dir)
-    test = Triaxial(config, comm)
+    test = Triaxial(config, comm, out)
     code = 0
     try:
         try:

@@ -144,6 +144,11 @@ class Simulation:
         self.needs_rebuild = True
         self._launches = None
 
+    def mark_shear_start(self) -> None:
+        """Remember the current centres as the reference of the shear displacement."""
+        p = self.particles
+        wp.copy(p.position_start, p.position, count=p.owned_count)
+
     def global_count(self) -> int:
         return self.comm.allreduce(self.particles.owned_count, op=MPI.SUM)
 

@@ -70,9 +70,12 @@ class Triaxial:
         comm: communicator of the ranks running this test.
     """
 
-    def __init__(self, config: Config, comm: MPI.Comm):
+    def __init__(self, config: Config, comm: MPI.Comm, output_dir=None):
         self.config = config
         self.comm = comm
+        self.output_dir = output_dir
+        self.vtu = None
+        self.next_frame = 0
         self.recorder = Recorder()
         self.phase = GENERATE
         self.sim: Simulation | None = None
@@ -168,8 +171,33 @@ class Triaxial:
         now = time.perf_counter()
         rate = (sim.step_count - self._last_step) / max(now - self._last_time, 1e-9)
         self._last_step, self._last_time = sim.step_count, now
-        log.info("%-11s step %8d  sxx %8.1f syy %8.1f szz %8.1f kPa  %6.0f steps/s %s", label,
-                 sim.step_count, *(0.5e-3 * (s[0::2] + s[1::2])), rate, extra)
+        text = "%-11s step %8d  sxx %8.1f syy %8.1f szz %8.1f kPa  %6.0f steps/s %s" % (
+            label, sim.step_count, *(0.5e-3 * (s[0::2] + s[1::2])), rate, extra)
+        if self.comm.rank == 0 and sys.stderr.isatty():
+            # a live, self-overwriting line on a terminal; plain log lines otherwise
+            sys.stderr.write("\r" + text[:150].ljust(150))
+            sys.stderr.flush()
+        else:
+            log.info("%s", text)
+
+    def frame(self, force: bool = False) -> None:
+        """Write a VTU frame when one is due (every output.vtk_interval steps) or ``force``."""
+        interval = self.config.output.vtk_interval
+        if interval == 0 or self.output_dir is None:
+            return
+        if not force and self.sim.step_count < self.next_frame:
+            return
+        if self.vtu is None:
+            from warpdem.io.vtu import VtuWriter
+
+            self.vtu = VtuWriter(self.output_dir, self.comm)
+        self.sim.diagnostics()  # fills the per-particle contact numbers
+        self.vtu.write(self.sim, self.stresses())
+        self.next_frame = (self.sim.step_count // interval + 1) * interval
+
+    def _end_line(self) -> None:
+        if self.comm.rank == 0 and sys.stderr.isatty():
+            sys.stderr.write("\n")
 
     # ---- phases ---------------------------------------------------------------------------
 
@@ -205,6 +233,7 @@ class Triaxial:
                     sim.scale_radii(factor)
                 sim.step()
             d = self.record()
+            self.frame()
             porosity = d["porosity"]
             sigma = float(np.mean(self.stresses()))
             if (sim.step_count - start) % c.run.progress_interval < check:
@@ -218,6 +247,8 @@ class Triaxial:
             if done:
                 break
         self._set_dt()
+        self.frame(force=True)
+        self._end_line()
         log.info("expand: done at step %d: mean stress %.4g Pa, porosity %.4f, unbalanced %.3g",
                  sim.step_count, sigma, porosity, d["unbalanced_force"])
 
@@ -236,11 +267,13 @@ class Triaxial:
                                        f"= {c.prepare.max_steps} steps")
             sim.step(check)
             d = self.record()
+            self.frame()
             error = float(np.max(np.abs(self.stresses() - sigma_r))) / sigma_r
             if (sim.step_count - start) % c.run.progress_interval < check:
                 self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}")
             if error <= c.servo.stress_tolerance and d["unbalanced_force"] < c.servo.unbalanced_limit:
                 break
+        self.frame(force=True)
         m = c.material
         sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
                         m.rolling_plastic_coefficient, m.twisting_stiffness)
@@ -248,6 +281,7 @@ class Triaxial:
         self.info["coordination_number_initial"] = d["coordination_number"]
         self.info["radius_mean"] = d["radius_mean"]
         self.info["box_initial"] = sim.walls.lengths.copy()
+        self._end_line()
         log.info("consolidate: done at step %d: max face error %.3g, unbalanced %.3g, porosity "
                  "%.4f, coordination %.2f; friction -> %g deg, rolling alpha_r -> %g",
                  sim.step_count, error, d["unbalanced_force"], d["porosity"],
@@ -268,6 +302,7 @@ class Triaxial:
                               int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
         self.shear_start_step = sim.step_count
         self.shear_start_time = time.perf_counter()
+        sim.mark_shear_start()
         self.record()
         log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
                  c.test.mode, c.test.strain_rate, target, steps_total, interval)
@@ -276,6 +311,7 @@ class Triaxial:
             sim.step(interval)
             strain = abs(math.log(length0 / float(sim.walls.lengths[2])))
             self.record()
+            self.frame()
             if sim.step_count >= next_progress:
                 next_progress += c.run.progress_interval
                 done = sim.step_count - self.shear_start_step
@@ -284,6 +320,8 @@ class Triaxial:
                 self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
             if strain >= target:
                 break
+        self.frame(force=True)
+        self._end_line()
         log.info("shear: done at step %d, axial strain %.4f", sim.step_count, strain)
 
     # ---- whole test -----------------------------------------------------------------------

@@ -1,0 +1,55 @@
+"""Size distributions, the random cloud and packing files."""
+
+import numpy as np
+import pytest
+
+from warpdem.config import ConfigError, SampleConfig
+from warpdem.packing import box_for, random_cloud, read_packing, sample_radii, write_packing
+
+
+def test_uniform_radii_bounds_and_mean():
+    """Draw uniform radii in [mean (1 - s), mean (1 + s)] with the configured mean."""
+    sample = SampleConfig(particles=20000, radius_mean=0.09e-3, radius_spread=1 / 3)
+    r = sample_radii(sample, np.random.default_rng(1))
+    assert r.min() >= 0.06e-3 and r.max() <= 0.12e-3
+    # standard error of the mean: 0.03e-3 / sqrt(3 * 20000) ~ 1.2e-7
+    assert r.mean() == pytest.approx(0.09e-3, abs=5e-7)
+
+
+def test_gradation_table_is_reproduced_by_mass():
+    """Match the percent passing by mass of a gradation table at its diameters."""
+    table = [[0.1e-3, 0.0], [0.15e-3, 30.0], [0.2e-3, 70.0], [0.3e-3, 100.0]]
+    sample = SampleConfig(particles=40000, gradation=table)
+    d = 2 * sample_radii(sample, np.random.default_rng(2))
+    mass = d**3
+    for diameter, percent in table[1:-1]:
+        passing = 100 * mass[d <= diameter].sum() / mass.sum()
+        # 40,000 draws: the sampling error of a mass fraction is well under 1 %
+        assert passing == pytest.approx(percent, abs=1.5)
+    assert d.min() >= 0.1e-3 and d.max() <= 0.3e-3
+
+
+def test_random_cloud_has_no_overlap_and_stays_inside():
+    """Place spheres without overlap, inside the walls, reproducibly for a seed."""
+    sample = SampleConfig(particles=500)
+    r = sample_radii(sample, np.random.default_rng(3)) * 0.6
+    lower, upper = box_for(r / 0.6, 0.4)
+    x = random_cloud(r, lower, upper, np.random.default_rng(4))
+    d = np.linalg.norm(x[:, None] - x[None], axis=2) + np.eye(len(r)) * 1e9
+    assert np.all(d >= r[:, None] + r[None, :])
+    assert np.all(x - r[:, None] >= lower) and np.all(x + r[:, None] <= upper)
+    again = random_cloud(r, lower, upper, np.random.default_rng(4))
+    assert np.array_equal(x, again)
+
+
+def test_packing_text_round_trip(tmp_path):
+    """Write and read 'x y z r' lines exactly; '#' lines are ignored."""
+    rng = np.random.default_rng(5)
+    x, r = rng.normal(size=(10, 3)), rng.uniform(0.1, 0.2, 10)
+    path = tmp_path / "p.txt"
+    write_packing(path, x, r)
+    x2, r2 = read_packing(path)
+    assert np.array_equal(x, x2) and np.array_equal(r, r2)
+    path.write_text("# only a comment\n")
+    with pytest.raises(ConfigError, match="no spheres"):
+        read_packing(path)

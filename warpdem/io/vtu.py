@@ -1,0 +1,166 @@
+"""ParaView output: VTU pieces per rank, PVTU per frame, PVD time series (meshio for the pieces).
+
+Layout under ``DIR/vtk/``:
+- ``particles_FFFFF_RRRR.vtu``: owned particles of rank RRRR as vertex points with point data
+  radius, pid, rank, velocity, angular_velocity, force, torque, coordination_number,
+  displacement (since the start of shear);
+- ``contacts_FFFFF_RRRR.vtu``: the touching pairs whose lower-pid sphere this rank owns, as line
+  cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N],
+  rolling_moment [N m] (force chains);
+- ``walls_FFFFF.vtu`` (rank 0): the six walls as quads with cell data wall (0..5) and
+  normal_stress [Pa];
+- ``particles_FFFFF.pvtu``, ``contacts_FFFFF.pvtu``: the pieces of one frame;
+- ``particles.pvd``, ``contacts.pvd``, ``walls.pvd``: every frame with its simulation time.
+Open ``particles.pvd`` (and the two others) in ParaView 5.11+.
+"""
+
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from mpi4py import MPI
+
+VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64",
+             np.dtype(np.int32): "Int32"}
+
+
+def _pvtu(path: Path, pieces: list[str], point_data: dict, cell_data: dict) -> None:
+    def arrays(data):
+        return "".join(
+            f'<PDataArray type="{VTK_TYPES[np.dtype(dtype)]}" Name={quoteattr(name)}'
+            + (f' NumberOfComponents="{n}"' if n > 1 else "") + "/>\n"
+            for name, (dtype, n) in data.items())
+
+    text = ('<?xml version="1.0"?>\n<VTKFile type="PUnstructuredGrid" version="0.1" '
+            'byte_order="LittleEndian">\n<PUnstructuredGrid GhostLevel="0">\n'
+            '<PPoints><PDataArray type="Float64" NumberOfComponents="3"/></PPoints>\n'
+            f"<PPointData>\n{arrays(point_data)}</PPointData>\n"
+            f"<PCellData>\n{arrays(cell_data)}</PCellData>\n"
+            + "".join(f"<Piece Source={quoteattr(p)}/>\n" for p in pieces)
+            + "</PUnstructuredGrid>\n</VTKFile>\n")
+    path.write_text(text)
+
+
+def _pvd(path: Path, frames: list[tuple[float, str]]) -> None:
+    rows = "".join(f'<DataSet timestep="{t!r}" part="0" file={quoteattr(f)}/>\n'
+                   for t, f in frames)
+    tmp = path.with_suffix(".pvd.tmp")
+    tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                   f"<Collection>\n{rows}</Collection>\n</VTKFile>\n")
+    tmp.replace(path)
+
+
+def _schema(data: dict) -> dict:
+    return {k: (v.dtype, 1 if v.ndim == 1 else v.shape[1]) for k, v in data.items()}
+
+
+def contact_network(sim) -> dict:
+    """Touching pairs whose lower-pid sphere is owned here: endpoints and force magnitudes."""
+    p = sim.particles
+    nl = sim.neighbor
+    owned = p.owned_count
+    x = p.host("position")
+    r = p.host("radius")
+    pid = p.host("pid")
+    count = nl.partner_count.numpy()[:owned]
+    slots = nl.partner_row.shape[1]
+    rows = np.repeat(np.arange(owned), count)
+    ks = np.concatenate([np.arange(c) for c in count]) if owned else np.zeros(0, np.int64)
+    keep = ks < slots
+    rows, ks = rows[keep], ks[keep]
+    j = nl.partner_row.numpy()[rows, ks]
+    lower = pid[rows] < pid[j]
+    rows, ks, j = rows[lower], ks[lower], j[lower]
+    d = x[j] - x[rows]
+    overlap = r[rows] + r[j] - np.linalg.norm(d, axis=1)
+    touching = overlap > 0
+    rows, ks, j, overlap = rows[touching], ks[touching], j[touching], overlap[touching]
+    kn = 2.0 * sim.params.young * r[rows] * r[j] / (r[rows] + r[j])
+    shear = nl.history("shear").numpy()[rows, ks]
+    rolling = nl.history("rolling").numpy()[rows, ks]
+    return {"a": x[rows], "b": x[j], "pid_a": pid[rows], "pid_b": pid[j],
+            "normal_force": kn * overlap, "shear_force": np.linalg.norm(shear, axis=1),
+            "rolling_moment": np.linalg.norm(rolling, axis=1)}
+
+
+class VtuWriter:
+    """Writes frames collectively; rank 0 keeps the index files.
+
+    Args:
+        directory: the run's output directory (frames go to ``directory/vtk``).
+        comm: communicator of the run.
+    """
+
+    def __init__(self, directory: Path, comm: MPI.Comm):
+        self.directory = Path(directory) / "vtk"
+        self.comm = comm
+        self.frames: list[tuple[float, int]] = []
+        if comm.rank == 0:
+            self.directory.mkdir(parents=True, exist_ok=True)
+        comm.Barrier()
+
+    def write(self, sim, stresses: np.ndarray) -> None:
+        """Write one frame of the current state (collective)."""
+        import meshio
+
+        frame = len(self.frames)
+        rank = self.comm.rank
+        owned = sim.particles.owned_count
+        x = sim.owned("position").copy()
+        point_data = {
+            "radius": sim.owned("radius").copy(), "pid": sim.owned("pid").copy(),
+            "rank": np.full(owned, rank, dtype=np.int32),
+            "velocity": sim.owned("velocity").copy(),
+            "angular_velocity": sim.owned("angular_velocity").copy(),
+            "force": sim.owned("force").copy(), "torque": sim.owned("torque").copy(),
+            "coordination_number": sim.owned("contact_number").astype(np.int32),
+            "displacement": x - sim.owned("position_start"),
+        }
+        net = contact_network(sim)
+        lines = len(net["pid_a"])
+        cell_data = {k: net[k] for k in ("pid_a", "pid_b", "normal_force", "shear_force",
+                                         "rolling_moment")}
+        has = self.comm.allgather((owned > 0, lines > 0))
+        if owned:
+            meshio.write(self.directory / f"particles_{frame:05d}_{rank:04d}.vtu",
+                         meshio.Mesh(x, [("vertex", np.arange(owned).reshape(-1, 1))],
+                                     point_data=point_data), binary=True, compression=None)
+        if lines:
+            points = np.vstack([net["a"], net["b"]])
+            cells = np.column_stack([np.arange(lines), lines + np.arange(lines)])
+            meshio.write(self.directory / f"contacts_{frame:05d}_{rank:04d}.vtu",
+                         meshio.Mesh(points, [("line", cells)],
+                                     cell_data={k: [v] for k, v in cell_data.items()}),
+                         binary=True, compression=None)
+        if rank == 0:
+            self._write_walls(frame, sim, stresses)
+            ranks = range(self.comm.size)
+            _pvtu(self.directory / f"particles_{frame:05d}.pvtu",
+                  [f"particles_{frame:05d}_{q:04d}.vtu" for q in ranks if has[q][0]],
+                  _schema(point_data), {})
+            _pvtu(self.directory / f"contacts_{frame:05d}.pvtu",
+                  [f"contacts_{frame:05d}_{q:04d}.vtu" for q in ranks if has[q][1]],
+                  {}, _schema(cell_data))
+            self.frames.append((sim.time, frame))
+            for name in ("particles", "contacts"):
+                _pvd(self.directory / f"{name}.pvd",
+                     [(t, f"{name}_{f:05d}.pvtu") for t, f in self.frames])
+            _pvd(self.directory / "walls.pvd",
+                 [(t, f"walls_{f:05d}.vtu") for t, f in self.frames])
+        else:
+            self.frames.append((sim.time, frame))
+        self.comm.Barrier()
+
+    def _write_walls(self, frame: int, sim, stresses: np.ndarray) -> None:
+        import meshio
+
+        lo, hi = sim.walls.lower, sim.walls.upper
+        corners = np.array([[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1],
+                             lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
+        quads = np.array([[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6],
+                          [0, 1, 3, 2], [4, 5, 7, 6]])
+        meshio.write(self.directory / f"walls_{frame:05d}.vtu",
+                     meshio.Mesh(corners, [("quad", quads)],
+                                 cell_data={"wall": [np.arange(6, dtype=np.int32)],
+                                            "normal_stress": [np.asarray(stresses, float)]}),
+                     binary=True, compression=None)
