@@ -87,3 +87,20 @@ def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     assert check_series(tmp_path / "vtk", 300) >= 3
     assert (tmp_path / "vtk" / "particles_00000_0001.vtu").exists()
+
+
+def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path):
+    """SIGKILL a 2-rank run, resume on 1 and on 3 ranks: results equal an uninterrupted run."""
+    from warpdem.testing_restart import TINY, assert_same_results, run_killed
+
+    clean = tmp_path / "clean"
+    result = launch(2, "-m", "warpdem", "triax", *TINY, "--output-dir", str(clean))
+    assert result.returncode == 0, result.stderr[-2000:]
+    for seed, resume_ranks in ((3, 1), (4, 3)):
+        out = tmp_path / f"killed{seed}"
+        command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *TINY,
+                   "--output-dir", str(out)]
+        assert run_killed(command, out, seed), "finished before the kill"
+        result = launch(resume_ranks, "-m", "warpdem", "triax", "--resume", str(out))
+        assert result.returncode == 0, result.stderr[-2000:]
+        assert_same_results(clean, out)

@@ -60,7 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     triax.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override one setting (value parsed as TOML), e.g. test.mode=extension")
     triax.add_argument("--output-dir", default="triax-out", help="where results go")
-    triax.add_argument("--resume", help="continue an interrupted run (not available yet)")
+    triax.add_argument("--resume", metavar="DIR",
+                       help="continue the interrupted run in DIR from its last checkpoint")
     triax.add_argument("--verbose", action="store_true")
 
     bench = sub.add_parser("bench", help="time the full DEM step on a dense packing")
@@ -121,45 +122,64 @@ def _info() -> int:
 
 
 def _triax(args, comm) -> int:
-    from warpdem.config import config_to_toml, load_config
+    from warpdem.config import build_config, config_to_toml, load_config
     from warpdem.parallel.domain import DecompositionError
 
+    checkpoint = None
     if args.resume:
-        raise ConfigError(f"--resume {args.resume!r}: checkpoints and resume are not available "
-                          f"in this version (issue 5)")
-    config = load_config(args.config, args.preset, args.set)
+        import tomllib
+
+        from warpdem.io.checkpoint import read_checkpoint
+
+        if args.config or args.preset or args.set:
+            raise ConfigError("--resume takes the settings of the interrupted run: drop "
+                              "--config, --preset and --set")
+        checkpoint = read_checkpoint(Path(args.resume))
+        config = build_config(tomllib.loads(checkpoint["config"]))
+        out = Path(args.resume)
+    else:
+        config = load_config(args.config, args.preset, args.set)
+        out = Path(args.output_dir)
     _check_packing(config)
     _init_warp(config.run.device, args.verbose)
     from warpdem.apps.triax import Triaxial, print_table
     from warpdem.io import results
+    from warpdem.io.checkpoint import Checkpointer, restore
     from warpdem.simulation import UnstableError
 
-    out = Path(args.output_dir)
+    config_text = config_to_toml(config)
+    attrs = _attrs(config_text, comm.size)
     test = Triaxial(config, comm, out)
     code = 0
+    summary = None
     try:
         try:
-            test.generate()
+            if checkpoint is not None:
+                restore(test, checkpoint)
+                test.sim.domain.check_width(test.sim.walls.lower, test.sim.walls.upper,
+                                            test.sim.halo)
+                log.info("resume: %s from step %d, phase %d, on %d ranks", out,
+                         test.sim.step_count, test.phase, comm.size)
+            else:
+                test.generate()
         except DecompositionError as error:
             raise ConfigError(str(error)) from None
         if comm.rank == 0:
             out.mkdir(parents=True, exist_ok=True)
-            (out / "config.toml").write_text(config_to_toml(config))
-        if not test.imported:
-            test.expand()
-        test.consolidate()
-        test.shear()
-        summary = test.summary()
+            (out / "config.toml").write_text(config_text)
+        test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
+                                        config_text, attrs)
+        summary = test.run(resume=checkpoint is not None)
+        test.checkpoints.write(test)
     except UnstableError as error:
         if comm.rank == 0:
-            print(f"warpdem: error: unstable run: {error}; keeping the {len(test.recorder.rows.get('step', []))} "
-                  f"recorded rows", file=sys.stderr)
-        summary = None
+            rows = len(test.recorder.rows.get("step", []))
+            print(f"warpdem: error: unstable run: {error}; keeping the {rows} recorded rows",
+                  file=sys.stderr)
         code = EXIT_UNSTABLE
     final = test.final_state() if test.sim is not None else None
     if comm.rank == 0:
         series = test.recorder.series()
-        attrs = _attrs(config_to_toml(config), comm.size)
         results.write_results(out / "results.h5", series, final, attrs)
         if "step" in series:
             results.write_curves(out / "curves.csv", series)

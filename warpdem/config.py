@@ -241,6 +241,8 @@ class OutputConfig:
     """Steps between VTU frames; 0 = off."""
     plots: bool = True
     """Write plots/*.png with matplotlib."""
+    checkpoint_interval: int = 50000
+    """Steps between checkpoints (and live rewrites of results.h5); 0 = only at the end."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.record_interval, int) and self.record_interval >= 1,
@@ -250,6 +252,8 @@ class OutputConfig:
         require(isinstance(self.vtk_interval, int) and self.vtk_interval >= 0,
                 "output.vtk_interval", self.vtk_interval, "an integer >= 0")
         require(isinstance(self.plots, bool), "output.plots", self.plots, "true or false")
+        require(isinstance(self.checkpoint_interval, int) and self.checkpoint_interval >= 0,
+                "output.checkpoint_interval", self.checkpoint_interval, "an integer >= 0")
 
 
 @dataclass(frozen=True)

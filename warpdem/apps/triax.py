@@ -31,7 +31,7 @@ from warpdem.walls.servo import WallServo
 
 log = logging.getLogger(__name__)
 
-GENERATE, EXPAND, CONSOLIDATE, SHEAR = range(4)
+GENERATE, EXPAND, CONSOLIDATE, SHEAR, FINISHED = range(5)
 
 
 class PhaseBudgetError(RuntimeError):
@@ -76,6 +76,9 @@ class Triaxial:
         self.output_dir = output_dir
         self.vtu = None
         self.next_frame = 0
+        self.loop: dict = {}
+        self.checkpoints = None
+        self.shear_timed_steps = 0
         self.recorder = Recorder()
         self.phase = GENERATE
         self.sim: Simulation | None = None
@@ -201,78 +204,80 @@ class Triaxial:
 
     # ---- phases ---------------------------------------------------------------------------
 
-    def expand(self) -> None:
+    def _phase_budget(self, name: str) -> None:
+        if self.sim.step_count - self.loop["start"] >= self.config.prepare.max_steps:
+            raise PhaseBudgetError(f"{name} did not reach its goal in prepare.max_steps = "
+                                   f"{self.config.prepare.max_steps} steps")
+
+    def expand(self, resume: bool = False) -> None:
         """Phase 1: radius expansion with fixed walls."""
         c = self.config
         sim = self.sim
-        self.phase = EXPAND
         goal = c.prepare.expand_stress or c.test.confining_pressure
-        m_max = c.prepare.max_multiplier
-        switched = False
         by_porosity = c.prepare.expand_target == "porosity"
-        sim.walls.fix()
+        if not resume:
+            self.phase = EXPAND
+            sim.walls.fix()
+            self.loop = {"start": sim.step_count, "m_max": c.prepare.max_multiplier,
+                         "switched": False, "porosity": 1.0}
+        loop = self.loop
         check = c.prepare.check_interval
-        start = sim.step_count
-        porosity = 1.0
         while True:
-            if sim.step_count - start >= c.prepare.max_steps:
-                raise PhaseBudgetError(f"expand did not reach its goal in prepare.max_steps = "
-                                       f"{c.prepare.max_steps} steps")
+            self._phase_budget("expand")
             for _ in range(check):
                 if by_porosity:
-                    factor = m_max if porosity > c.prepare.expand_porosity else 1.0
+                    factor = loop["m_max"] if loop["porosity"] > c.prepare.expand_porosity else 1.0
                 else:
                     sigma = float(np.mean(self.stresses()))
-                    factor = 1.0 + (goal - sigma) / goal * (m_max - 1.0)
-                    if not switched and sigma >= goal:
-                        switched = True
-                        m_max = c.prepare.final_max_multiplier
+                    factor = 1.0 + (goal - sigma) / goal * (loop["m_max"] - 1.0)
+                    if not loop["switched"] and sigma >= goal:
+                        loop["switched"] = True
+                        loop["m_max"] = c.prepare.final_max_multiplier
                         log.info("expand: goal %.4g Pa first reached at step %d, m_max -> %g",
-                                 goal, sim.step_count, m_max)
+                                 goal, sim.step_count, loop["m_max"])
                 if factor != 1.0:
                     sim.scale_radii(factor)
                 sim.step()
             d = self.record()
-            self.frame()
-            porosity = d["porosity"]
+            loop["porosity"] = d["porosity"]
             sigma = float(np.mean(self.stresses()))
-            if (sim.step_count - start) % c.run.progress_interval < check:
-                self._progress("expand", f"n {porosity:.4f} unb {d['unbalanced_force']:.3g}")
+            if (sim.step_count - loop["start"]) % c.run.progress_interval < check:
+                self._progress("expand", f"n {d['porosity']:.4f} unb {d['unbalanced_force']:.3g}")
             if by_porosity:
-                done = porosity <= c.prepare.expand_porosity and \
+                done = d["porosity"] <= c.prepare.expand_porosity and \
                     d["unbalanced_force"] < c.servo.unbalanced_limit
             else:
                 done = abs(sigma - goal) <= c.servo.stress_tolerance * goal and \
                     d["unbalanced_force"] < c.servo.unbalanced_limit
             if done:
                 break
+            self.after_record()
         self._set_dt()
         self.frame(force=True)
         self._end_line()
         log.info("expand: done at step %d: mean stress %.4g Pa, porosity %.4f, unbalanced %.3g",
-                 sim.step_count, sigma, porosity, d["unbalanced_force"])
+                 sim.step_count, sigma, d["porosity"], d["unbalanced_force"])
 
-    def consolidate(self) -> None:
+    def consolidate(self, resume: bool = False) -> None:
         """Phase 2: isotropic servo consolidation to sigma_r."""
         c = self.config
         sim = self.sim
-        self.phase = CONSOLIDATE
         sigma_r = c.test.confining_pressure
-        sim.walls.set_stress((0, 1, 2), sigma_r)
+        if not resume:
+            self.phase = CONSOLIDATE
+            sim.walls.set_stress((0, 1, 2), sigma_r)
+            self.loop = {"start": sim.step_count}
         check = c.prepare.check_interval
-        start = sim.step_count
         while True:
-            if sim.step_count - start >= c.prepare.max_steps:
-                raise PhaseBudgetError(f"consolidate did not reach its goal in prepare.max_steps "
-                                       f"= {c.prepare.max_steps} steps")
+            self._phase_budget("consolidate")
             sim.step(check)
             d = self.record()
-            self.frame()
             error = float(np.max(np.abs(self.stresses() - sigma_r))) / sigma_r
-            if (sim.step_count - start) % c.run.progress_interval < check:
+            if (sim.step_count - self.loop["start"]) % c.run.progress_interval < check:
                 self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}")
             if error <= c.servo.stress_tolerance and d["unbalanced_force"] < c.servo.unbalanced_limit:
                 break
+            self.after_record()
         self.frame(force=True)
         m = c.material
         sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
@@ -280,59 +285,75 @@ class Triaxial:
         self.info["porosity_initial"] = d["porosity"]
         self.info["coordination_number_initial"] = d["coordination_number"]
         self.info["radius_mean"] = d["radius_mean"]
-        self.info["box_initial"] = sim.walls.lengths.copy()
+        self.info["box_initial"] = [float(v) for v in sim.walls.lengths]
         self._end_line()
         log.info("consolidate: done at step %d: max face error %.3g, unbalanced %.3g, porosity "
                  "%.4f, coordination %.2f; friction -> %g deg, rolling alpha_r -> %g",
                  sim.step_count, error, d["unbalanced_force"], d["porosity"],
                  d["coordination_number"], m.friction_angle_deg, m.rolling_stiffness)
 
-    def shear(self) -> None:
+    def shear(self, resume: bool = False) -> None:
         """Phase 3: constant-strain-rate compression or extension, lateral walls at sigma_r."""
         c = self.config
         sim = self.sim
-        self.phase = SHEAR
-        rate = c.test.strain_rate if c.test.mode == "compression" else -c.test.strain_rate
-        sim.walls.set_stress((0, 1), c.test.confining_pressure)
-        sim.walls.set_strain_rate(2, rate)
-        length0 = float(sim.walls.lengths[2])
         target = c.test.axial_strain
         steps_total = int(math.ceil(target / (c.test.strain_rate * sim.dt)))
-        interval = max(1, min(c.output.record_interval,
-                              int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
-        self.shear_start_step = sim.step_count
-        self.shear_start_time = time.perf_counter()
-        sim.mark_shear_start()
-        self.record()
-        log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
-                 c.test.mode, c.test.strain_rate, target, steps_total, interval)
-        next_progress = sim.step_count + c.run.progress_interval
-        while True:
-            sim.step(interval)
-            strain = abs(math.log(length0 / float(sim.walls.lengths[2])))
+        if not resume:
+            self.phase = SHEAR
+            rate = c.test.strain_rate if c.test.mode == "compression" else -c.test.strain_rate
+            sim.walls.set_stress((0, 1), c.test.confining_pressure)
+            sim.walls.set_strain_rate(2, rate)
+            interval = max(1, min(c.output.record_interval,
+                                  int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
+            self.loop = {"start": sim.step_count, "length0": float(sim.walls.lengths[2]),
+                         "interval": interval,
+                         "next_progress": sim.step_count + c.run.progress_interval}
+            sim.mark_shear_start()
             self.record()
-            self.frame()
-            if sim.step_count >= next_progress:
-                next_progress += c.run.progress_interval
-                done = sim.step_count - self.shear_start_step
+            log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
+                     c.test.mode, c.test.strain_rate, target, steps_total, interval)
+        loop = self.loop
+        self.shear_start_step = loop["start"]
+        self.shear_start_time = time.perf_counter()
+        timed_from = sim.step_count
+        while True:
+            sim.step(loop["interval"])
+            strain = abs(math.log(loop["length0"] / float(sim.walls.lengths[2])))
+            self.record()
+            if sim.step_count >= loop["next_progress"]:
+                loop["next_progress"] += c.run.progress_interval
+                done = sim.step_count - loop["start"]
                 elapsed = time.perf_counter() - self.shear_start_time
-                left = elapsed / max(done, 1) * max(steps_total - done, 0)
+                left = elapsed / max(sim.step_count - timed_from, 1) * max(steps_total - done, 0)
                 self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
             if strain >= target:
                 break
+            self.after_record()
+        self.shear_timed_steps = sim.step_count - timed_from
         self.frame(force=True)
         self._end_line()
         log.info("shear: done at step %d, axial strain %.4f", sim.step_count, strain)
 
+    def after_record(self) -> None:
+        """Frames and checkpoints that are due at this record (collective)."""
+        self.frame()
+        if self.checkpoints is not None:
+            self.checkpoints.maybe_write(self)
+
     # ---- whole test -----------------------------------------------------------------------
 
-    def run(self) -> dict:
-        """All phases; returns the summary (identical on every rank)."""
-        self.generate()
-        if not self.imported:
-            self.expand()
-        self.consolidate()
-        self.shear()
+    def run(self, resume: bool = False) -> dict:
+        """All phases (or the rest of them after ``restore``); returns the summary."""
+        phases = [(EXPAND, self.expand), (CONSOLIDATE, self.consolidate), (SHEAR, self.shear)]
+        if not resume:
+            self.generate()
+            if self.imported:
+                phases = phases[1:]
+        for phase, body in phases:
+            if resume and phase < self.phase:
+                continue
+            body(resume=resume and phase == self.phase)
+        self.phase = FINISHED
         return self.summary()
 
     def summary(self) -> dict:
@@ -342,10 +363,10 @@ class Triaxial:
         values = analyze(series, c.test.mode)
         wall_time = time.perf_counter() - self.start_time
         shear_time = time.perf_counter() - self.shear_start_time
-        shear_steps = sim.step_count - self.shear_start_step
+        shear_steps = self.shear_timed_steps
         n = sim.global_count()
         r_mean = self.info["radius_mean"]
-        box = self.info["box_initial"]
+        box = np.asarray(self.info["box_initial"])
         numbers = dimensionless_numbers(c, r_mean, float(np.min(box)))
         contacts_per_volume = 0.5 * self.info["coordination_number_initial"] * n / float(
             np.prod(box))
