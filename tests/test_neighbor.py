@@ -6,9 +6,10 @@ from warpdem.testing import scene, set_owned
 
 
 def brute_force(x, r, skin):
+    """Half lists: for each i, every j > i (pid = index) within R_i + R_j + skin."""
     d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
     reach = r[:, None] + r[None, :] + skin
-    mask = (d < reach) & ~np.eye(len(r), dtype=bool)
+    mask = (d < reach) & np.triu(np.ones((len(r), len(r)), dtype=bool), k=1)
     return [set(np.nonzero(row)[0].tolist()) for row in mask]
 
 
@@ -33,7 +34,7 @@ def random_packing(n, seed, box=1.0e-3):
 
 
 def test_verlet_list_equals_brute_force_after_many_rebuilds():
-    """List every pair within R_i + R_j + skin, in pid order, after random moves and rebuilds."""
+    """List every pair within R_i + R_j + skin once (lower pid), in pid order, after moves."""
     x, r = random_packing(600, 3)
     sim = scene(x, r, box=1.2e-3, slots=1)  # one slot: forces overflow and regrowth
     sim.rebuild()

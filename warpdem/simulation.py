@@ -170,7 +170,7 @@ class Simulation:
         halo = self.halo
         self.domain.check_width(lower, upper, halo)
         self.domain.migrate(p, self.neighbor, lower, upper)
-        self.domain.build_ghosts(p, lower, upper, halo)
+        self.domain.build_ghosts(p, self.neighbor, lower, upper, halo)
         self.neighbor.reserve(p.capacity, self.neighbor.slots)
         sub_lower, sub_upper = self.domain.bounds(lower, upper)
         self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max)
@@ -201,11 +201,11 @@ class Simulation:
         history = nl.current
         owned = p.owned_count
         forces = wp.launch(
-            compute_contact_forces, dim=owned,
-            inputs=[p.position, p.velocity, p.angular_velocity, p.radius, p.pid, nl.partner_row,
-                    nl.partner_count, self.params, Vec3(*self.walls.lower),
-                    Vec3(*self.walls.upper), Real(self.force_resolution),
-                    Real(self.stiffness_resolution)],
+            compute_contact_forces, dim=p.total_count,
+            inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
+                    nl.partner_row, nl.partner_count, owned, self.params,
+                    Vec3(*self.walls.lower), Vec3(*self.walls.upper),
+                    Real(self.force_resolution), Real(self.stiffness_resolution)],
             outputs=[history["shear"], history["rolling"], history["twisting"],
                      history["contact_normal"], p.force, p.torque, self.wall_sum],
             device=self.device, record_cmd=True)
@@ -224,6 +224,8 @@ class Simulation:
         forces.set_param_by_name("wall_lo", Vec3(*self.walls.lower))
         forces.set_param_by_name("wall_hi", Vec3(*self.walls.upper))
         self.wall_sum.zero_()
+        self.particles.force.zero_()
+        self.particles.torque.zero_()
         forces.launch()
         sums = exact_sum(self.comm, self.wall_sum.numpy())
         self.wall_force = sums[0:6] * self.force_resolution
@@ -282,8 +284,10 @@ class Simulation:
         if self.domain.send_lists:
             # ghosts must be at the owned rows' time level (idempotent: the next step repeats it)
             self.domain.refresh_ghosts(p)
-        wp.launch(measure_contacts, dim=p.owned_count,
-                  inputs=[p.position, p.radius, nl.partner_row, nl.partner_count,
+        p.contact_force_sum.zero_()
+        p.contact_number.zero_()
+        wp.launch(measure_contacts, dim=p.total_count,
+                  inputs=[nl.visit, p.position, p.radius, nl.partner_row, nl.partner_count,
                           nl.current["shear"], self.params.young],
                   outputs=[p.contact_force_sum, p.contact_number], device=self.device)
         pid = self.owned("pid")

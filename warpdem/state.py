@@ -46,8 +46,8 @@ PARTICLE_FIELDS: dict[str, Field] = {
     "inertia": Field(Real, "Moment of inertia 2/5 m R^2 [kg m^2]", Role.EXCHANGE),
     "position_ref": Field(Vec3, "Centre at the last neighbour-list build [m]", Role.EXCHANGE),
     "position_start": Field(Vec3, "Centre at the start of shear [m]", Role.EXCHANGE),
-    "force": Field(Vec3, "Total force of the last step [N], owned rows only", Role.NONE),
-    "torque": Field(Vec3, "Total torque of the last step [N m], owned rows only", Role.NONE),
+    "force": Field(Vec3, "Total force of the last step [N] (valid on owned rows)", Role.NONE),
+    "torque": Field(Vec3, "Total torque of the last step [N m] (valid on owned rows)", Role.NONE),
     "contact_force_sum": Field(Real, "Sum of |contact force| over sphere contacts [N]", Role.NONE),
     "contact_number": Field(wp.int32, "Number of touching sphere partners [-]", Role.NONE),
 }

@@ -1,10 +1,13 @@
-"""Contact force kernel: sphere-sphere (per owned particle, partners in pid order) and
-sphere-wall (six frictionless axis-aligned planes), with exact wall sums.
+"""Contact force kernel: sphere-sphere pairs from half lists and sphere-wall contacts (six
+frictionless axis-aligned planes), with exact wall sums.
 
-Each owned particle visits its partner slots in ascending partner pid and accumulates its force
-serially, so the sum order does not depend on the decomposition. A pair is evaluated in its
-canonical orientation (lower pid = sphere a), so the two particles of a pair, on one rank or on
-two, compute bit-identical pair forces and store bit-identical history in their own slots.
+Each pair is evaluated once per rank, in canonical orientation (a = lower pid, whose row holds
+the pair), so two ranks sharing a pair across a boundary compute bit-identical values. Rows are
+visited in ascending pid (``visit``) and forces are scattered to both particles by plain adds:
+the CPU backend runs a launch serially in thread order, so every particle receives its pair
+forces in ascending partner pid, then its wall forces, whatever the decomposition (the order a
+per-particle gather over pid-sorted partners would give). On a GPU the scatter would race: that
+device needs the gather form (issue 7).
 """
 
 import warp as wp
@@ -42,13 +45,14 @@ class ContactParams:
 
 @wp.kernel(enable_backward=False)
 def compute_contact_forces(
+    visit: wp.array(dtype=wp.int32),
     position: wp.array(dtype=Vec3),
     velocity: wp.array(dtype=Vec3),
     angular_velocity: wp.array(dtype=Vec3),
     radius: wp.array(dtype=Real),
-    pid: wp.array(dtype=wp.int64),
     partner_row: wp.array2d(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
+    owned_count: int,
     params: ContactParams,
     wall_lo: Vec3,
     wall_hi: Vec3,
@@ -63,29 +67,23 @@ def compute_contact_forces(
     torque: wp.array(dtype=Vec3),
     wall_sum: wp.array(dtype=wp.int64),
 ):
-    i = wp.tid()
+    a = visit[wp.tid()]
     zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
-    f_i = zero
-    t_i = zero
-    count = wp.min(partner_count[i], partner_row.shape[1])
+    count = wp.min(partner_count[a], partner_row.shape[1])
     dt = params.dt
     for k in range(count):
-        j = partner_row[i, k]
-        a = i
-        b = j
-        i_is_a = True
-        if pid[j] < pid[i]:
-            a = j
-            b = i
-            i_is_a = False
+        b = partner_row[a, k]
         d = position[b] - position[a]
         distance = wp.length(d)
         overlap = radius[a] + radius[b] - distance
         if overlap <= Real(0.0):
-            shear[i, k] = zero
-            rolling[i, k] = zero
-            twisting[i, k] = Real(0.0)
-            contact_normal[i, k] = zero
+            # clear the history once, when the contact opens (a stored normal marks a contact)
+            n_old = contact_normal[a, k]
+            if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
+                shear[a, k] = zero
+                rolling[a, k] = zero
+                twisting[a, k] = Real(0.0)
+                contact_normal[a, k] = zero
             continue
         n = d * (Real(1.0) / distance)
         kn = normal_stiffness(radius[a], radius[b], params.young)
@@ -99,10 +97,10 @@ def compute_contact_forces(
         branch_b = -(radius[b] - Real(0.5) * overlap) * n
         v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
         du = (v_rel - wp.dot(v_rel, n) * n) * dt
-        n_old = contact_normal[i, k]
+        n_old = contact_normal[a, k]
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
-        fs_old = shear[i, k]
-        mr_old = rolling[i, k]
+        fs_old = shear[a, k]
+        mr_old = rolling[a, k]
         if wp.dot(n_old, n_old) > Real(0.0):
             fs_old = rotate_history(fs_old, n_old, n, spin_dt)
             mr_old = rotate_history(mr_old, n_old, n, spin_dt)
@@ -119,25 +117,26 @@ def compute_contact_forces(
             moment = rolling_incremental(mr_old, rotation - twist_angle * n, kr, limit)
         if params.twisting_stiffness > Real(0.0):
             ktw = params.twisting_stiffness * radius[a] * radius[b] * ks
-            mt = twisting_incremental(twisting[i, k], twist_angle, ktw)
-        shear[i, k] = fs
-        rolling[i, k] = moment
-        twisting[i, k] = mt
-        contact_normal[i, k] = n
-        # force on b; a gets the opposite. Torques about the centres use the contact point,
-        # at R - u/2 from each centre along the normal.
+            mt = twisting_incremental(twisting[a, k], twist_angle, ktw)
+        shear[a, k] = fs
+        rolling[a, k] = moment
+        twisting[a, k] = mt
+        contact_normal[a, k] = n
+        # force on b; a gets the opposite. Torques about the centres act at the contact point.
         f_b = fn * n + fs
         m_total = moment + mt * n
-        if i_is_a:
-            f_i = f_i - f_b
-            t_i = t_i + wp.cross(branch_a, -f_b) - m_total
-        else:
-            f_i = f_i + f_b
-            t_i = t_i + wp.cross(branch_b, f_b) + m_total
-    # walls 0..5 = x-, x+, y-, y+, z-, z+: frictionless planes, k_n = Y R
-    x = position[i]
-    r = radius[i]
+        force[a] = force[a] - f_b
+        torque[a] = torque[a] + wp.cross(branch_a, -f_b) - m_total
+        force[b] = force[b] + f_b
+        torque[b] = torque[b] + wp.cross(branch_b, f_b) + m_total
+    if a >= owned_count:
+        return
+    # walls 0..5 = x-, x+, y-, y+, z-, z+: frictionless planes, k_n = Y R; added after every
+    # pair of a (pairs with lower-pid partners were visited earlier)
+    x = position[a]
+    r = radius[a]
     k_wall = params.young * r
+    f_a = force[a]
     for axis in range(3):
         for side_index in range(2):
             wall = wall_lo[axis]
@@ -150,17 +149,17 @@ def compute_contact_forces(
                 fw = k_wall * u
                 push = zero
                 push[axis] = side * fw
-                f_i = f_i + push
+                f_a = f_a + push
                 w = 2 * axis + side_index
                 wp.atomic_add(wall_sum, w, wp.int64(wp.round(fw / force_resolution)))
                 wp.atomic_add(wall_sum, 6 + w, wp.int64(wp.round(k_wall / stiffness_resolution)))
                 wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
-    force[i] = f_i
-    torque[i] = t_i
+    force[a] = f_a
 
 
 @wp.kernel(enable_backward=False)
 def measure_contacts(
+    visit: wp.array(dtype=wp.int32),
     position: wp.array(dtype=Vec3),
     radius: wp.array(dtype=Real),
     partner_row: wp.array2d(dtype=wp.int32),
@@ -171,18 +170,18 @@ def measure_contacts(
     contact_force_sum: wp.array(dtype=Real),
     contact_number: wp.array(dtype=wp.int32),
 ):
-    """Per owned particle: number of touching partners and sum of |F_n n + F_s| [N], from the
-    current positions and stored shear (diagnostics only, at record intervals)."""
-    i = wp.tid()
-    total = Real(0.0)
-    touching = int(0)
-    for k in range(wp.min(partner_count[i], partner_row.shape[1])):
-        j = partner_row[i, k]
-        overlap = radius[i] + radius[j] - wp.length(position[j] - position[i])
+    """Per row: touching partners and sum of |F_n n + F_s| [N] from the current positions and
+    stored shear (diagnostics, at record intervals). Zero both outputs first; rows are visited
+    in ascending pid and the sums scattered serially, like the forces."""
+    a = visit[wp.tid()]
+    for k in range(wp.min(partner_count[a], partner_row.shape[1])):
+        b = partner_row[a, k]
+        overlap = radius[a] + radius[b] - wp.length(position[b] - position[a])
         if overlap > Real(0.0):
-            fn = normal_stiffness(radius[i], radius[j], young) * overlap
-            fs = shear[i, k]
-            total = total + wp.sqrt(fn * fn + wp.dot(fs, fs))
-            touching = touching + 1
-    contact_force_sum[i] = total
-    contact_number[i] = touching
+            fn = normal_stiffness(radius[a], radius[b], young) * overlap
+            fs = shear[a, k]
+            magnitude = wp.sqrt(fn * fn + wp.dot(fs, fs))
+            contact_force_sum[a] = contact_force_sum[a] + magnitude
+            contact_force_sum[b] = contact_force_sum[b] + magnitude
+            contact_number[a] = contact_number[a] + 1
+            contact_number[b] = contact_number[b] + 1

@@ -1,10 +1,11 @@
 """Cell binning and Verlet-list kernels.
 
 Particles (owned and ghost rows) are counting-sorted into a dense grid of cubic cells at least
-as wide as the largest search distance 2 R_max + skin. The list of an owned particle holds every
-other row within R_i + R_j + skin, sorted by partner pid; when a row has more candidates than
-slots the kernel keeps counting without writing, so the host can grow the slots and redo the
-build. History of the previous list is carried over by matching partner pids.
+as wide as the largest search distance 2 R_max + skin. The list of a row is a half list: every
+row of higher pid within R_i + R_j + skin, sorted by partner pid, keeping only pairs with at
+least one owned row (so ghost rows list owned partners only). When a row has more candidates
+than slots the kernel keeps counting without writing, so the host can grow the slots and redo
+the build. History of the previous list is carried over by matching partner pids.
 """
 
 import warp as wp
@@ -75,6 +76,7 @@ def build_verlet_list(
     cell_items: wp.array(dtype=wp.int32),
     grid: Grid,
     skin: Real,
+    owned_count: int,
     old_pid: wp.array2d(dtype=wp.int64),
     old_count: wp.array(dtype=wp.int32),
     old_shear: wp.array2d(dtype=Vec3),
@@ -95,6 +97,8 @@ def build_verlet_list(
     slots = partner_row.shape[1]
     x = position[i]
     r = radius[i]
+    p = pid[i]
+    ghost = i >= owned_count
     c = cell_of[i]
     cx = c % grid.nx
     cy = (c // grid.nx) % grid.ny
@@ -116,7 +120,9 @@ def build_verlet_list(
                 start = cell_start[cell]
                 for q in range(cell_count[cell]):
                     j = cell_items[start + q]
-                    if j == i:
+                    if pid[j] <= p:
+                        continue
+                    if ghost and j >= owned_count:
                         continue
                     d = position[j] - x
                     reach = r + radius[j] + skin

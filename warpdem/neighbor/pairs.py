@@ -1,11 +1,14 @@
 """Verlet neighbour list with per-particle, pid-keyed contact-history slots.
 
 Invariants:
-- Row i (owned) lists every other row j with |x_j - x_i| < R_i + R_j + skin at build time, in
-  ascending partner pid; so any pair that touches before the next rebuild is listed, provided
+- Half list: row i (owned or ghost) lists every row j of higher pid with
+  |x_j - x_i| < R_i + R_j + skin at build time, in ascending partner pid, if i or j is owned;
+  so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
-- History (shear force, rolling and twisting moments, last normal) lives in the slot of the
-  partner; a rebuild carries it over by partner pid, so rebuild timing never changes results.
+- History (shear force, rolling and twisting moments, last normal) of a pair lives in the slot
+  of its lower-pid particle; ghost rows receive their owner's slots when they are created; a
+  rebuild carries history over by partner pid, so rebuild timing never changes results.
+- ``visit`` lists the rows in ascending pid: the force kernel walks pairs in that order.
 - Slots never truncate silently: the build kernel counts past capacity; the host takes the
   largest demand over all ranks, grows every rank's slots together (keeping history) and redoes
   the build.
@@ -61,6 +64,7 @@ class NeighborList:
         self.partner_count = None
         self.old_count = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
+        self.visit = wp.zeros(0, dtype=wp.int32, device=device)
         self.reserve(capacity, self.slots)
 
     def _allocate(self, capacity: int, slots: int) -> dict[str, wp.array]:
@@ -118,7 +122,7 @@ class NeighborList:
         return grid
 
     def build(self, particles: Particles, lower: np.ndarray, upper: np.ndarray, r_max: float):
-        """Rebuild the list of all owned rows over every row in use; grows slots on overflow.
+        """Rebuild the half lists of every row in use; grows slots on overflow.
 
         ``lower``/``upper`` bound the rows (subdomain plus halo); rows outside are clamped into
         edge cells, which keeps the search complete.
@@ -144,11 +148,11 @@ class NeighborList:
             new = self.spare
             wp.launch(
                 kernels.build_verlet_list,
-                dim=owned,
+                dim=total,
                 inputs=[
                     particles.position, particles.radius, particles.pid, self.cell_of,
                     self.cell_start, self.cell_count, self.cell_items, grid, Real(self.skin),
-                    old["partner_pid"], self.old_count, old["shear"], old["rolling"],
+                    owned, old["partner_pid"], self.old_count, old["shear"], old["rolling"],
                     old["twisting"], old["contact_normal"],
                 ],
                 outputs=[
@@ -165,6 +169,8 @@ class NeighborList:
             self.regrows += 1
             self.reserve(self.capacity, new_slots)
         self.current, self.spare = new, old
+        order = np.argsort(particles.host("pid"), kind="stable").astype(np.int32)
+        self.visit = wp.array(order, dtype=wp.int32, device=self.device)
         self.builds += 1
 
     def history(self, name: str) -> wp.array:

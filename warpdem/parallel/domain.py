@@ -160,8 +160,11 @@ class Domain:
 
     # ---- ghosts ------------------------------------------------------------------------------
 
-    def build_ghosts(self, particles: Particles, lower, upper, halo: float) -> None:
-        """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour."""
+    def build_ghosts(self, particles: Particles, neighbor: NeighborList, lower, upper,
+                     halo: float) -> None:
+        """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour,
+        with its BORDER fields and its contact-history slots (a ghost's slots hold the history
+        of its pairs with higher-pid particles, which this rank then evaluates too)."""
         self.send_lists = []
         self._refresh_plan = None
         particles.ghost_count = 0
@@ -183,14 +186,17 @@ class Domain:
                 packet = None
                 if dest >= 0:
                     packet = {name: particles.host(name)[rows].copy() for name in BORDER_FIELDS}
+                    packet["slots"] = neighbor.host_rows(rows)
                 got = self.cart.sendrecv(packet, dest=dest if dest >= 0 else MPI.PROC_NULL,
                                          source=source if source >= 0 else MPI.PROC_NULL)
                 start = particles.total_count
                 count = len(got["pid"]) if got is not None else 0
                 if count:
                     particles.reserve(start + count)
+                    neighbor.reserve(particles.capacity, neighbor.slots)
                     for name in BORDER_FIELDS:
                         particles.set_rows(name, got[name], start)
+                    neighbor.set_host_rows(got["slots"], start)
                     particles.ghost_count += count
                 self.send_lists.append((dest, rows, source, np.arange(start, start + count)))
 
