@@ -77,3 +77,15 @@ def test_bench_prints_one_json_line():
         assert key in record
     assert record["particles"] == 300 and record["dtype"] == "float64"
     assert record["contacts_per_particle"] > 2.5
+
+
+def test_unstable_run_stops_with_step_and_phase_and_keeps_records(tmp_path):
+    """Stop a run whose particles escape (stiffness number 0.01) with exit 3, keep the series."""
+    out = tmp_path / "out"
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(out),
+                     "--set", "material.young_modulus=1e3")
+    assert result.returncode == 3, result.stderr[-2000:]
+    assert "unstable run" in result.stderr and "phase expand" in result.stderr
+    assert "at step" in result.stderr
+    assert (out / "results.h5").exists() and (out / "curves.csv").exists()
+    assert not (out / "summary.json").exists()

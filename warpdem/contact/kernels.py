@@ -6,8 +6,9 @@ the pair), so two ranks sharing a pair across a boundary compute bit-identical v
 visited in ascending pid (``visit``) and forces are scattered to both particles by plain adds:
 the CPU backend runs a launch serially in thread order, so every particle receives its pair
 forces in ascending partner pid, then its wall forces, whatever the decomposition (the order a
-per-particle gather over pid-sorted partners would give). On a GPU the scatter would race: that
-device needs the gather form (issue 7).
+per-particle gather over pid-sorted partners would give). The scatter uses wp.atomic_add, a
+plain add on the CPU; on a GPU the launch stays correct but its sum order, and so the last bits,
+then depend on thread timing (bit-identity across rank counts is a CPU property for now).
 """
 
 import warp as wp
@@ -125,10 +126,12 @@ def compute_contact_forces(
         # force on b; a gets the opposite. Torques about the centres act at the contact point.
         f_b = fn * n + fs
         m_total = moment + mt * n
-        force[a] = force[a] - f_b
-        torque[a] = torque[a] + wp.cross(branch_a, -f_b) - m_total
-        force[b] = force[b] + f_b
-        torque[b] = torque[b] + wp.cross(branch_b, f_b) + m_total
+        # wp.atomic_add is a plain add on the CPU (serial, in visit order) and keeps a GPU
+        # launch correct, though not order-deterministic there
+        wp.atomic_add(force, a, -f_b)
+        wp.atomic_add(torque, a, wp.cross(branch_a, -f_b) - m_total)
+        wp.atomic_add(force, b, f_b)
+        wp.atomic_add(torque, b, wp.cross(branch_b, f_b) + m_total)
     if a >= owned_count:
         return
     # walls 0..5 = x-, x+, y-, y+, z-, z+: frictionless planes, k_n = Y R; added after every
@@ -136,7 +139,6 @@ def compute_contact_forces(
     x = position[a]
     r = radius[a]
     k_wall = params.young * r
-    f_a = force[a]
     for axis in range(3):
         for side_index in range(2):
             wall = wall_lo[axis]
@@ -149,12 +151,11 @@ def compute_contact_forces(
                 fw = k_wall * u
                 push = zero
                 push[axis] = side * fw
-                f_a = f_a + push
+                wp.atomic_add(force, a, push)
                 w = 2 * axis + side_index
                 wp.atomic_add(wall_sum, w, wp.int64(wp.round(fw / force_resolution)))
                 wp.atomic_add(wall_sum, 6 + w, wp.int64(wp.round(k_wall / stiffness_resolution)))
                 wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
-    force[a] = f_a
 
 
 @wp.kernel(enable_backward=False)
@@ -181,7 +182,7 @@ def measure_contacts(
             fn = normal_stiffness(radius[a], radius[b], young) * overlap
             fs = shear[a, k]
             magnitude = wp.sqrt(fn * fn + wp.dot(fs, fs))
-            contact_force_sum[a] = contact_force_sum[a] + magnitude
-            contact_force_sum[b] = contact_force_sum[b] + magnitude
-            contact_number[a] = contact_number[a] + 1
-            contact_number[b] = contact_number[b] + 1
+            wp.atomic_add(contact_force_sum, a, magnitude)
+            wp.atomic_add(contact_force_sum, b, magnitude)
+            wp.atomic_add(contact_number, a, 1)
+            wp.atomic_add(contact_number, b, 1)
