@@ -56,6 +56,8 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     timers = {k: comm.allreduce(v, op=MPI.MAX) for k, v in sim.timers.items()}
     other = max(0.0, elapsed - sum(timers.values()))
     ghosts = comm.allgather(sim.particles.ghost_count)
+    owned = comm.allgather(sim.particles.owned_count)
+    force_seconds = comm.allgather(round(sim.timers["forces"], 4))
     return {
         "particles": n, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
         "device": device,
@@ -65,6 +67,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
         "seconds": elapsed, "prepare_seconds": prepare_time,
         "rebuilds": sim.neighbor.builds - builds,
         "slots_per_particle": sim.neighbor.slots,
-        "ghosts_per_rank": ghosts,
+        "ghosts_per_rank": ghosts, "owned_per_rank": owned,
+        "force_seconds_per_rank": force_seconds,
         "stage_seconds": {k: round(v, 4) for k, v in timers.items()} | {"other": round(other, 4)},
     }
