@@ -4,11 +4,12 @@ One step (every rank, in lock-step):
 1. rebuild if flagged: migrate, rebuild ghosts, rebuild the Verlet list (history by pid);
 2. refresh ghosts (FORWARD fields);
 3. contact + wall kernel over owned rows -> force, torque, int64 wall sums;
-4. Allreduce of the 18 wall integers (exact), leapfrog kernel over owned rows;
+4. leapfrog kernel over owned rows, then the 18 wall integers summed over ranks (exact);
 5. walls move (servo / strain rate) from this step's exact wall forces;
-6. Allreduce(MAX) of the largest displacement since the build plus radius growth: rebuild at
-   the next step when it exceeds skin / 2.
-A step launches two kernels and reads two small status arrays; it allocates nothing.
+6. the largest displacement since the build plus the radius growth decides a rebuild at the
+   next step when it exceeds skin / 2.
+Steps 4 and 6 share one collective (an Allgather of 19 integers). A step launches two recorded
+kernels and reads two small status arrays; it allocates nothing.
 """
 
 import logging
@@ -79,6 +80,8 @@ class Simulation:
         self.stiffness_resolution = 1.0
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
+        self._step_buffer = np.zeros(19, dtype=np.int64)
+        self._step_gather = np.zeros((comm.size, 19), dtype=np.int64)
         self.wall_force = np.zeros(6)
         self.wall_stiffness = np.zeros(6)
         self.wall_contacts = np.zeros(6, dtype=np.int64)
@@ -218,8 +221,7 @@ class Simulation:
         self._launches = {"forces": forces, "integrate": integrate}
         return self._launches
 
-    def compute_forces(self) -> None:
-        """Contact and wall forces of the current positions; exact wall sums (collective)."""
+    def _launch_forces(self) -> None:
         forces = self._record()["forces"]
         forces.set_param_by_name("wall_lo", Vec3(*self.walls.lower))
         forces.set_param_by_name("wall_hi", Vec3(*self.walls.upper))
@@ -227,17 +229,40 @@ class Simulation:
         self.particles.force.zero_()
         self.particles.torque.zero_()
         forces.launch()
-        sums = exact_sum(self.comm, self.wall_sum.numpy())
+
+    def _set_wall_sums(self, sums: np.ndarray) -> None:
         self.wall_force = sums[0:6] * self.force_resolution
         self.wall_stiffness = sums[6:12] * self.stiffness_resolution
         self.wall_contacts = sums[12:18]
 
-    def integrate(self) -> float:
-        """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
+    def compute_forces(self) -> None:
+        """Contact and wall forces of the current positions; exact wall sums (collective)."""
+        self._launch_forces()
+        self._set_wall_sums(exact_sum(self.comm, self.wall_sum.numpy()))
+
+    def _launch_integrate(self) -> float:
         self.status.zero_()
         self._record()["integrate"].launch()
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
+
+    def integrate(self) -> float:
+        """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
+        return self._launch_integrate()
+
+    def _reduce_step(self, moved: float) -> float:
+        """One collective per step: exact wall sums (int64 SUM) and the largest displacement
+        (MAX; non-negative doubles order like their int64 bit patterns)."""
+        local = self._step_buffer
+        local[:18] = self.wall_sum.numpy()
+        local[18:] = np.array([moved], dtype=np.float64).view(np.int64)
+        if self.comm.size == 1:
+            gathered = local[None, :]
+        else:
+            gathered = self._step_gather
+            self.comm.Allgather(local, gathered)
+        self._set_wall_sums(gathered[:, :18].sum(axis=0))
+        return float(gathered[:, 18].max().view(np.float64))
 
     def _step(self) -> None:
         timers = self.timers
@@ -247,14 +272,14 @@ class Simulation:
         if self.domain.send_lists:
             self.domain.refresh_ghosts(self.particles)
         t1 = time.perf_counter()
-        self.compute_forces()
+        self._launch_forces()
         t2 = time.perf_counter()
-        local = self.integrate()
+        local = self._launch_integrate()
         t3 = time.perf_counter()
+        moved = self._reduce_step(local)
         self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
-        moved = max_all(self.comm, local)
         if not math.isfinite(moved):
             raise UnstableError(f"non-finite position or velocity at step {self.step_count}")
         if moved + self.radius_growth > 0.5 * self.skin:
