@@ -56,7 +56,7 @@ class Simulation:
 
     def __init__(self, comm: MPI.Comm, young: float, density: float, lower, upper, skin: float,
                  damping: float = 0.2, force_scale: float = 1.0, device: str = "cpu",
-                 slots: int = 16, servo: WallServo | None = None):
+                 slots: int = 8, servo: WallServo | None = None):
         self.comm = comm
         self.device = device
         self.density = float(density)
@@ -121,7 +121,8 @@ class Simulation:
         rows = np.nonzero(mine)[0]
         count = len(rows)
         p = self.particles
-        p.reserve(max(count, 1) * 2)
+        # room for the ghosts of a decomposed run; one rank has none
+        p.reserve(max(count, 1) + (count // 3 if self.comm.size > 1 else 0))
         self.neighbor.reserve(p.capacity, self.neighbor.slots)
         p.owned_count = count
         p.ghost_count = 0
@@ -151,6 +152,18 @@ class Simulation:
         """Remember the current centres as the reference of the shear displacement."""
         p = self.particles
         wp.copy(p.position_start, p.position, count=p.owned_count)
+
+    def memory_bytes(self) -> int:
+        """Bytes held by this rank's Warp arrays (particles, slots, cells, buffers)."""
+        arrays = list(self.particles.arrays.values())
+        nl = self.neighbor
+        arrays += list(nl.current.values()) + list(nl.spare.values())
+        arrays += [nl.partner_row, nl.partner_count, nl.old_count, nl.cell_of, nl.cell_items,
+                   nl.visit]
+        arrays += [getattr(nl, name) for name in ("cell_count", "cell_start", "cell_cursor")
+                   if hasattr(nl, name)]
+        return int(sum(a.capacity if hasattr(a, "capacity") and a.capacity else
+                       a.size * wp.types.type_size_in_bytes(a.dtype) for a in arrays))
 
     def global_count(self) -> int:
         return self.comm.allreduce(self.particles.owned_count, op=MPI.SUM)

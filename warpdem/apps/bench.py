@@ -57,6 +57,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     other = max(0.0, elapsed - sum(timers.values()))
     ghosts = comm.allgather(sim.particles.ghost_count)
     owned = comm.allgather(sim.particles.owned_count)
+    memory = comm.allreduce(sim.memory_bytes(), op=MPI.SUM)
     force_seconds = comm.allgather(round(sim.timers["forces"], 4))
     return {
         "particles": n, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
@@ -67,6 +68,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
         "seconds": elapsed, "prepare_seconds": prepare_time,
         "rebuilds": sim.neighbor.builds - builds,
         "slots_per_particle": sim.neighbor.slots,
+        "array_bytes_per_particle": memory / n,
         "ghosts_per_rank": ghosts, "owned_per_rank": owned,
         "force_seconds_per_rank": force_seconds,
         "stage_seconds": {k: round(v, 4) for k, v in timers.items()} | {"other": round(other, 4)},
