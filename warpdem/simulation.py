@@ -110,7 +110,8 @@ class Simulation:
         self.params.stiffness_ratio = float(stiffness_ratio)
         self.params.tan_friction = math.tan(math.radians(friction_deg))
         self.params.rolling_stiffness = float(rolling)
-        self.params.rolling_plastic = -1.0 if math.isinf(rolling_plastic) else float(rolling_plastic)
+        plastic = -1.0 if math.isinf(rolling_plastic) else float(rolling_plastic)
+        self.params.rolling_plastic = plastic
         self.params.twisting_stiffness = float(twisting)
         self._launches = None
 
@@ -253,15 +254,12 @@ class Simulation:
         self._launch_forces()
         self._set_wall_sums(exact_sum(self.comm, self.wall_sum.numpy()))
 
-    def _launch_integrate(self) -> float:
+    def integrate(self) -> float:
+        """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
         self.status.zero_()
         self._record()["integrate"].launch()
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
-
-    def integrate(self) -> float:
-        """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
-        return self._launch_integrate()
 
     def _reduce_step(self, moved: float) -> float:
         """One collective per step: exact wall sums (int64 SUM) and the largest displacement
@@ -287,7 +285,7 @@ class Simulation:
         t1 = time.perf_counter()
         self._launch_forces()
         t2 = time.perf_counter()
-        local = self._launch_integrate()
+        local = self.integrate()
         t3 = time.perf_counter()
         moved = self._reduce_step(local)
         self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)

@@ -37,9 +37,11 @@ class Field:
 PARTICLE_FIELDS: dict[str, Field] = {
     "pid": Field(wp.int64, "Global particle id [-]", Role.BORDER | Role.EXCHANGE),
     "position": Field(Vec3, "Centre [m]", Role.BORDER | Role.FORWARD | Role.EXCHANGE),
-    "velocity": Field(Vec3, "Velocity at the half step [m/s]", Role.BORDER | Role.FORWARD | Role.EXCHANGE),
+    "velocity": Field(Vec3, "Velocity at the half step [m/s]",
+                      Role.BORDER | Role.FORWARD | Role.EXCHANGE),
     "angular_velocity": Field(
-        Vec3, "Angular velocity at the half step [rad/s]", Role.BORDER | Role.FORWARD | Role.EXCHANGE
+        Vec3, "Angular velocity at the half step [rad/s]",
+        Role.BORDER | Role.FORWARD | Role.EXCHANGE
     ),
     "radius": Field(Real, "Radius [m]", Role.BORDER | Role.EXCHANGE),
     "mass": Field(Real, "Mass [kg]", Role.EXCHANGE),

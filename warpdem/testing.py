@@ -34,4 +34,5 @@ def assert_on_all_ranks(comm: MPI.Comm, ok: bool, message: str) -> None:
     """Collective assertion: fails on every rank when it fails on one."""
     oks = comm.allgather(bool(ok))
     if not all(oks):
-        raise AssertionError(f"{message} (failed on ranks {[i for i, v in enumerate(oks) if not v]})")
+        failed = [i for i, v in enumerate(oks) if not v]
+        raise AssertionError(f"{message} (failed on ranks {failed})")

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from mpi4py import MPI
 
-from warpdem.analysis import PHASE_NAMES, analyze, chang_model, dimensionless_numbers, shear_curves
+from warpdem.analysis import PHASE_NAMES, analyze, chang_model, dimensionless_numbers
 from warpdem.config import Config
 from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
 from warpdem.simulation import Simulation, UnstableError
@@ -275,7 +275,8 @@ class Triaxial:
             error = float(np.max(np.abs(self.stresses() - sigma_r))) / sigma_r
             if (sim.step_count - self.loop["start"]) % c.run.progress_interval < check:
                 self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}")
-            if error <= c.servo.stress_tolerance and d["unbalanced_force"] < c.servo.unbalanced_limit:
+            settled = d["unbalanced_force"] < c.servo.unbalanced_limit
+            if error <= c.servo.stress_tolerance and settled:
                 break
             self.after_record()
         self.frame(force=True)
@@ -394,10 +395,6 @@ class Triaxial:
     def final_state(self) -> dict:
         """pid-sorted particle arrays (collective)."""
         return self.sim.gather(["position", "velocity", "angular_velocity", "radius"])
-
-
-def curves_for_plot(series: dict) -> dict:
-    return shear_curves(series)
 
 
 def print_table(summary: dict, stream=sys.stdout) -> None:

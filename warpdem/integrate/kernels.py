@@ -12,7 +12,7 @@ from warpdem.types import Real, Vec3
 
 @wp.func
 def damp(acceleration: Vec3, velocity: Vec3, damping: Real, dt: Real) -> Vec3:
-    """a_k <- a_k (1 - lambda sign(a_k (v_k + dt a_k / 2))) per component (YADE NewtonIntegrator)."""
+    """a_k <- a_k (1 - lambda sign(a_k (v_k + dt a_k / 2))) per component (YADE Newton)."""
     out = acceleration
     for c in range(3):
         a = acceleration[c]

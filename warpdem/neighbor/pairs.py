@@ -93,7 +93,8 @@ class NeighborList:
             wp.copy(old_counts, self.old_count, count=self.capacity)
         self.current = current
         self.spare = self._allocate(new_capacity, new_slots)
-        self.partner_row = wp.full((new_capacity, new_slots), -1, dtype=wp.int32, device=self.device)
+        self.partner_row = wp.full((new_capacity, new_slots), -1, dtype=wp.int32,
+                                   device=self.device)
         self.partner_count = counts
         self.old_count = old_counts
         self.cell_of = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)

@@ -123,8 +123,9 @@ class Domain:
             arrived = []
             for send_rank, recv_rank in ((lower_rank, upper_rank), (upper_rank, lower_rank)):
                 packet = packets.get(send_rank) if send_rank >= 0 else None
-                got = self.cart.sendrecv(packet, dest=send_rank if send_rank >= 0 else MPI.PROC_NULL,
-                                         source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
+                got = self.cart.sendrecv(
+                    packet, dest=send_rank if send_rank >= 0 else MPI.PROC_NULL,
+                    source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
                 if got is not None:
                     arrived.append(got)
             self.migrated += len(go_down) + len(go_up)

@@ -4,7 +4,8 @@
   with an integer Allreduce; integer addition is associative, so every rank and every rank
   count gets the same bits.
 - ``ordered_sum``: float values of owned particles summed exactly (allgather, then a correctly
-  rounded math.fsum); used for diagnostics at record intervals (unbalanced force, kinetic energy, ...).
+  rounded math.fsum); used for diagnostics at record intervals (unbalanced force, kinetic
+  energy, ...).
 """
 
 import math
