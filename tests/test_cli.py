@@ -89,3 +89,13 @@ def test_unstable_run_stops_with_step_and_phase_and_keeps_records(tmp_path):
     assert "at step" in result.stderr
     assert (out / "results.h5").exists() and (out / "curves.csv").exists()
     assert not (out / "summary.json").exists()
+
+
+def test_bench_profile_and_bad_packing(tmp_path):
+    """Print the stage table with --profile; refuse a missing --packing file with exit 2."""
+    result = run_cli("bench", "--particles", "200", "--steps", "20", "--profile")
+    assert result.returncode == 0, result.stderr
+    assert "us/step" in result.stderr and "forces" in result.stderr
+    missing = run_cli("bench", "--packing", str(tmp_path / "none.txt"))
+    assert missing.returncode == 2
+    assert "--packing" in missing.stderr and "file not found" in missing.stderr

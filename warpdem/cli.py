@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--packing", help="'x y z r' text file to load instead of generating")
     bench.add_argument("--device", default="cpu")
     bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--profile", action="store_true",
+                       help="also print the per-stage breakdown as a table on stderr")
     bench.add_argument("--verbose", action="store_true")
 
     analyze = sub.add_parser("analyze", help="recompute summary.json from DIR/results.h5")
@@ -239,12 +241,26 @@ def _bench(args, comm) -> int:
     if args.particles < 2 or args.steps < 1:
         raise ConfigError(f"bench: --particles {args.particles} --steps {args.steps}: need "
                           f">= 2 particles and >= 1 step")
+    if args.packing:
+        from warpdem.packing import read_packing
+
+        try:
+            read_packing(args.packing)
+        except ConfigError as error:
+            raise ConfigError(str(error).replace("sample.packing_file", "--packing")) from None
     _init_warp(args.device, args.verbose)
     from warpdem.apps.bench import run_bench
 
     result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed)
     if comm.rank == 0:
         print(json.dumps(result))
+        if args.profile:
+            stages = result["stage_seconds"]
+            total = result["seconds"]
+            print(f"{'stage':<10} {'us/step':>9} {'share':>7}  (slowest rank)", file=sys.stderr)
+            for name, seconds in stages.items():
+                print(f"{name:<10} {1e6 * seconds / args.steps:9.1f} {seconds / total:7.1%}",
+                      file=sys.stderr)
     return 0
 
 

@@ -38,6 +38,12 @@ HISTORY_FIELDS = {
 """Per-slot arrays that carry contact history (they move with a migrating particle)."""
 
 
+def write_back(array: wp.array, host: np.ndarray) -> None:
+    """Make host edits of ``array.numpy()`` effective: a view on the CPU, a copy elsewhere."""
+    if not array.device.is_cpu:
+        array.assign(host)
+
+
 class NeighborList:
     """Verlet list of the owned rows of one rank.
 
@@ -85,7 +91,9 @@ class NeighborList:
         if self.current:
             rows = min(self.capacity, new_capacity)
             for name, array in self.current.items():
-                current[name].numpy()[:rows, : self.slots] = array.numpy()[:rows]
+                host = current[name].numpy()
+                host[:rows, : self.slots] = array.numpy()[:rows]
+                write_back(current[name], host)
         counts = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         old_counts = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         if self.partner_count is not None:
@@ -194,7 +202,10 @@ class NeighborList:
         if width > self.slots:
             self.reserve(self.capacity, width)
         for name, array in self.current.items():
-            view = array.numpy()
-            view[start:stop] = 0
-            view[start:stop, :width] = data[name]
-        self.partner_count.numpy()[start:stop] = data["partner_count"]
+            host = array.numpy()
+            host[start:stop] = 0
+            host[start:stop, :width] = data[name]
+            write_back(array, host)
+        host = self.partner_count.numpy()
+        host[start:stop] = data["partner_count"]
+        write_back(self.partner_count, host)

@@ -22,7 +22,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
-from warpdem.neighbor.pairs import NeighborList
+from warpdem.neighbor.pairs import NeighborList, write_back
 from warpdem.parallel.kernels import pack_halo, unpack_halo
 from warpdem.state import PARTICLE_FIELDS, Particles, Role
 from warpdem.types import Real
@@ -230,8 +230,9 @@ class Domain:
         for dest, source, pack, send, _, unpack, recv in self._refresh_plan:
             if pack is not None:
                 pack.launch()
+            host = recv.numpy()
             self.cart.Sendrecv(send.numpy(), dest=dest if dest >= 0 else MPI.PROC_NULL,
-                               recvbuf=recv.numpy(),
-                               source=source if source >= 0 else MPI.PROC_NULL)
+                               recvbuf=host, source=source if source >= 0 else MPI.PROC_NULL)
             if unpack is not None:
+                write_back(recv, host)
                 unpack.launch()
