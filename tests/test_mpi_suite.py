@@ -104,3 +104,25 @@ def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path):
         result = launch(resume_ranks, "-m", "warpdem", "triax", "--resume", str(out))
         assert result.returncode == 0, result.stderr[-2000:]
         assert_same_results(clean, out)
+
+
+def test_sweep_on_rank_groups_matches_one_rank(tmp_path):
+    """Run two tests at once on two 1-rank groups: same results as the one-rank sweep."""
+    from warpdem.testing_restart import assert_same_results
+
+    args = ["-m", "warpdem", "sweep", "--preset", "tiny", "--set", "test.axial_strain=0.01",
+            "--vary", "material.rolling_stiffness=0,1"]
+    one = launch(1, *args, "--output-dir", str(tmp_path / "one"))
+    assert one.returncode == 0, one.stderr[-2000:]
+    two = launch(2, *args, "--group-size", "1", "--output-dir", str(tmp_path / "two"))
+    assert two.returncode == 0, two.stderr[-2000:]
+    for name in ("material.rolling_stiffness=0", "material.rolling_stiffness=1"):
+        assert_same_results(tmp_path / "one" / name, tmp_path / "two" / name)
+    import csv
+
+    tables = []
+    for name in ("one", "two"):
+        with open(tmp_path / name / "sweep.csv") as f:
+            tables.append([{k: v for k, v in row.items() if k != "wall_time_s"}
+                           for row in csv.DictReader(f)])
+    assert tables[0] == tables[1]

@@ -74,6 +74,17 @@ def _parser() -> argparse.ArgumentParser:
                        help="also print the per-stage breakdown as a table on stderr")
     bench.add_argument("--verbose", action="store_true")
 
+    sweep = sub.add_parser("sweep", help="run triaxial tests over values of config fields")
+    sweep.add_argument("--config", help="TOML file of base settings")
+    sweep.add_argument("--preset", help="base settings: paper (default), quick, tiny")
+    sweep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sweep.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                       required=True, help="values of one config field (repeat for a grid)")
+    sweep.add_argument("--zip", action="store_true", help="pair the --vary lists instead of a grid")
+    sweep.add_argument("--group-size", type=int, help="ranks per test (default: all ranks)")
+    sweep.add_argument("--output-dir", default="sweep-out")
+    sweep.add_argument("--verbose", action="store_true")
+
     analyze = sub.add_parser("analyze", help="recompute summary.json from DIR/results.h5")
     analyze.add_argument("directory")
     analyze.add_argument("--elastic-strain", type=float, default=None,
@@ -91,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         return _analyze(args)
     comm = _comm()
     _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
-    command = _triax if args.command == "triax" else _bench
+    command = {"triax": _triax, "bench": _bench, "sweep": _sweep}[args.command]
     return guarded(comm, lambda: command(args, comm))
 
 
@@ -179,21 +190,32 @@ def _triax(args, comm) -> int:
             print(f"warpdem: error: unstable run: {error}; keeping the {rows} recorded rows",
                   file=sys.stderr)
         code = EXIT_UNSTABLE
-    final = test.final_state() if test.sim is not None else None
-    if comm.rank == 0:
-        series = test.recorder.series()
-        results.write_results(out / "results.h5", series, final, attrs)
-        if "step" in series:
-            results.write_curves(out / "curves.csv", series)
-        if summary is not None:
-            results.write_json(out / "summary.json", summary)
-            if config.output.plots:
-                from warpdem.analysis import shear_curves
-
-                results.write_plots(out / "plots", shear_curves(series), summary)
-            print_table(summary)
-            print(f"results in {out}/")
+    results.write_outputs(test, out, summary, attrs)
+    if comm.rank == 0 and summary is not None:
+        print_table(summary)
+        print(f"results in {out}/")
     return code
+
+
+def _sweep(args, comm) -> int:
+    from warpdem.apps import sweep
+
+    vary = sweep.parse_vary(args.vary)
+    tests = sweep.plan({"config": args.config, "preset": args.preset, "set": args.set}, vary,
+                       args.zip)
+    for test in tests:
+        _check_packing(test["config"])
+    if args.group_size is not None and not (1 <= args.group_size <= comm.size):
+        raise ConfigError(f"--group-size {args.group_size}: must be in [1, {comm.size}]")
+    _init_warp(tests[0]["config"].run.device, args.verbose)
+    out = Path(args.output_dir)
+    rows = sweep.run_sweep(comm, tests, out, args.group_size)
+    keys = [k for k, _ in vary]
+    if comm.rank == 0:
+        sweep.write_table(out / "sweep.csv", rows, keys)
+        sweep.write_sweep_plots(out, rows, keys)
+        print(f"{len(rows)} tests; table in {out / 'sweep.csv'}")
+    return 0
 
 
 def _check_packing(config) -> None:

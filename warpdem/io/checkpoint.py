@@ -27,17 +27,19 @@ from warpdem.parallel.reduce import gather_by_pid
 FORMAT = "warpdem-checkpoint"
 VERSION = 1
 HISTORY = ["partner_pid", "shear", "rolling", "twisting", "contact_normal"]
+LAST_STEP = ["force", "torque"]
+"""Per-particle results of the last step, read by a record made before the next step."""
 
 
-def _gather(sim) -> dict | None:
-    """pid-sorted particle fields and history slots of all ranks (collective)."""
+def _gather(sim) -> dict:
+    """pid-sorted particle fields and history slots of all ranks, on every rank (collective)."""
     comm = sim.comm
     pid = sim.owned("pid")
     owned = len(pid)
     nl = sim.neighbor
     width = comm.allreduce(nl.slots, op=MPI.MAX)
     out = {}
-    for name in EXCHANGE_FIELDS:
+    for name in EXCHANGE_FIELDS + LAST_STEP:
         values = sim.owned(name)
         flat = values.reshape(owned, int(np.prod(values.shape[1:])))
         out[name] = gather_by_pid(comm, pid, flat).reshape((-1,) + values.shape[1:])
@@ -49,7 +51,7 @@ def _gather(sim) -> dict | None:
         flat = padded.reshape(owned, -1)
         out[name] = gather_by_pid(comm, pid, flat).reshape((-1, width) + values.shape[2:])
     out["partner_count"] = gather_by_pid(comm, pid, rows["partner_count"].reshape(owned, 1))[:, 0]
-    return out if comm.rank == 0 else None
+    return out
 
 
 class Checkpointer:
@@ -79,42 +81,47 @@ class Checkpointer:
 
         from warpdem.io import results
 
-        sim = test.sim
-        particles = _gather(sim)
+        data = capture(test)
         final = test.final_state()
         if self.comm.rank != 0:
             return
-        state = {
-            "phase": test.phase, "loop": test.loop, "info": test.info,
-            "imported": test.imported, "next_frame": test.next_frame,
-            "frames": test.vtu.frames if test.vtu is not None else [],
-            "step": sim.step_count, "time": sim.time, "dt": sim.dt,
-            "force_resolution": sim.force_resolution,
-            "stiffness_resolution": sim.stiffness_resolution,
-            "contact": {k: getattr(sim.params, k) for k in (
-                "stiffness_ratio", "tan_friction", "rolling_stiffness", "rolling_plastic",
-                "twisting_stiffness")},
-            "walls": {k: np.asarray(v).tolist() for k, v in sim.walls.state().items()},
-            "wall_force": sim.wall_force.tolist(), "wall_stiffness": sim.wall_stiffness.tolist(),
-            "wall_contacts": [int(v) for v in sim.wall_contacts],
-        }
         path = self.directory / "checkpoint.h5"
         tmp = self.directory / "checkpoint.h5.tmp"
         with h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             f.attrs["version"] = VERSION
             f.attrs["config"] = self.config_text
-            f.attrs["state"] = json.dumps(state)
+            f.attrs["state"] = json.dumps(data["state"])
             group = f.create_group("particles")
-            for name, values in particles.items():
+            for name, values in data["particles"].items():
                 group.create_dataset(name, data=values)
             group = f.create_group("series")
-            for name, values in test.recorder.series().items():
+            for name, values in data["series"].items():
                 group.create_dataset(name, data=values)
             f.attrs["complete"] = True
         os.replace(tmp, path)
-        results.write_results(self.directory / "results.h5", test.recorder.series(), final,
-                              self.attrs)
+        results.write_results(self.directory / "results.h5", data["series"], final, self.attrs)
+
+
+def capture(test) -> dict:
+    """The checkpoint contents of a test, in memory, on every rank (collective)."""
+    sim = test.sim
+    state = {
+        "phase": test.phase, "loop": test.loop, "info": test.info,
+        "imported": test.imported, "next_frame": test.next_frame,
+        "frames": test.vtu.frames if test.vtu is not None else [],
+        "step": sim.step_count, "time": sim.time, "dt": sim.dt,
+        "force_resolution": sim.force_resolution,
+        "stiffness_resolution": sim.stiffness_resolution,
+        "contact": {k: getattr(sim.params, k) for k in (
+            "stiffness_ratio", "tan_friction", "rolling_stiffness", "rolling_plastic",
+            "twisting_stiffness")},
+        "walls": {k: np.asarray(v).tolist() for k, v in sim.walls.state().items()},
+        "wall_force": sim.wall_force.tolist(), "wall_stiffness": sim.wall_stiffness.tolist(),
+        "wall_contacts": [int(v) for v in sim.wall_contacts],
+    }
+    return {"state": json.loads(json.dumps(state)), "particles": _gather(sim),
+            "series": test.recorder.series()}
 
 
 def read_checkpoint(directory: Path) -> dict:
@@ -171,7 +178,7 @@ def restore(test, data: dict) -> None:
     sim.load(part["pid"], part["position"], part["radius"], part["velocity"],
              part["angular_velocity"])
     rows = np.searchsorted(part["pid"], sim.owned("pid"))
-    for name in EXCHANGE_FIELDS:
+    for name in EXCHANGE_FIELDS + LAST_STEP:
         if name not in ("pid", "position", "radius", "velocity", "angular_velocity"):
             sim.particles.set_rows(name, part[name][rows])
     width = part["partner_pid"].shape[1]

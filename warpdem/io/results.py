@@ -105,3 +105,22 @@ def write_plots(directory: Path, curves: dict, summary: dict) -> list[Path]:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return [path]
+
+
+def write_outputs(test, out: Path, summary: dict | None, attrs: dict) -> None:
+    """results.h5, curves.csv and, for a finished test, summary.json and plots (collective:
+    gathers the final state; rank 0 writes)."""
+    final = test.final_state() if test.sim is not None else None
+    if test.comm.rank != 0:
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    series = test.recorder.series()
+    write_results(out / "results.h5", series, final, attrs)
+    if "step" in series:
+        write_curves(out / "curves.csv", series)
+    if summary is not None:
+        write_json(out / "summary.json", summary)
+        if test.config.output.plots:
+            from warpdem.analysis import shear_curves
+
+            write_plots(out / "plots", shear_curves(series), summary)

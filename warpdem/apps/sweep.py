@@ -1,0 +1,258 @@
+"""``python -m warpdem sweep``: a set of triaxial tests over values of any config fields.
+
+- Tests are the grid (default) or the zip (``--zip``) of the ``--vary key=v1,v2,...`` lists, on
+  top of the base settings (preset, file, ``--set``). Each test has its own directory
+  ``DIR/<key>=<value>[,...]`` with the usual triax outputs; ``DIR/sweep.csv`` tables the
+  summary values of all tests.
+- Tests whose preparation settings are equal share one prepared, consolidated sample: it is
+  prepared once, captured in memory (the checkpoint contents) and restored for each test, whose
+  own friction, rolling, mode, rate and target strain then apply. Keys that do not affect the
+  preparation are PREPARATION_FREE.
+- Resumable: a test whose summary.json exists is skipped and its values read back.
+- With more ranks than ``--group-size``, the ranks split into groups (MPI communicator split)
+  that run different tests at once; every group prepares its own copy of a shared sample (the
+  same bits, since generation does not depend on ranks).
+"""
+
+import csv
+import itertools
+import json
+import logging
+import math
+from pathlib import Path
+
+import numpy as np
+
+from warpdem.config import ConfigError, config_to_toml, load_config, parse_assignment
+
+log = logging.getLogger(__name__)
+
+PREPARATION_FREE = {"material.friction_angle_deg", "material.rolling_stiffness",
+                    "material.rolling_plastic_coefficient", "material.twisting_stiffness",
+                    "test.mode", "test.strain_rate", "test.axial_strain"}
+"""Keys that only act after consolidation (tables ``output`` too)."""
+
+TABLE_KEYS = ["young_modulus", "young_modulus_50", "poisson_ratio", "peak_friction_angle_deg",
+              "dilatancy_angle_deg", "porosity_initial", "peak_deviator_stress",
+              "inertial_number", "stiffness_number", "chang_young_modulus",
+              "chang_poisson_ratio", "young_modulus_over_y", "particles", "steps",
+              "wall_time_s"]
+
+
+def parse_vary(items: list[str]) -> list[tuple[str, list]]:
+    """``key=v1,v2`` -> [(key, [v1, v2])], values parsed as TOML (validated later)."""
+    out = []
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--vary {item!r}: must be key=v1,v2,...")
+        key, raw = item.split("=", 1)
+        values = []
+        for text in raw.split(","):
+            values.append(parse_assignment(f"{key}={text}")[key.split('.')[0]][key.split('.')[1]])
+        if not values or any(v == "" for v in values):
+            raise ConfigError(f"--vary {item!r}: needs at least one value")
+        out.append((key.strip(), values))
+    return out
+
+
+def plan(base_args: dict, vary: list[tuple[str, list]], zipped: bool) -> list[dict]:
+    """Every test: name, overrides and validated config (raises ConfigError first)."""
+    keys = [k for k, _ in vary]
+    if zipped:
+        lengths = {len(v) for _, v in vary}
+        if len(lengths) != 1:
+            raise ConfigError("--zip: every --vary list must have the same length")
+        combos = list(zip(*[v for _, v in vary], strict=True))
+    else:
+        combos = list(itertools.product(*[v for _, v in vary]))
+    tests = []
+    for combo in combos:
+        sets = [f"{k}={_toml(v)}" for k, v in zip(keys, combo, strict=True)]
+        config = load_config(base_args["config"], base_args["preset"], base_args["set"] + sets)
+        name = ",".join(f"{k}={v}" for k, v in zip(keys, combo, strict=True)).replace("/", "_")
+        tests.append({"name": name, "values": dict(zip(keys, combo, strict=True)),
+                      "config": config})
+    return tests
+
+
+def _toml(value) -> str:
+    if isinstance(value, str):
+        return '"' + value + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def preparation_key(config) -> str:
+    """Settings that decide the prepared sample (everything but PREPARATION_FREE and output)."""
+    values = json.loads(json.dumps(__import__("dataclasses").asdict(config), default=str))
+    values.pop("output")
+    for dotted in PREPARATION_FREE:
+        table, key = dotted.split(".")
+        values[table].pop(key)
+    return json.dumps(values, sort_keys=True)
+
+
+def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> list[dict]:
+    """Run (or skip) every test; returns the table rows on every rank of ``comm``."""
+    from mpi4py import MPI
+
+    from warpdem.apps.triax import Triaxial
+    from warpdem.io import checkpoint, results
+
+    size = group_size or comm.size
+    if comm.size % size:
+        raise ConfigError(f"--group-size {size}: must divide the {comm.size} ranks")
+    groups = comm.size // size
+    color = comm.rank // size
+    group = comm.Split(color, comm.rank)
+    prepared: dict[str, dict] = {}
+    rows = []
+    for index, test in enumerate(tests):
+        directory = out / test["name"]
+        if index % groups != color:
+            continue
+        summary_path = directory / "summary.json"
+        if summary_path.is_file():
+            if group.rank == 0:
+                log.info("sweep: %s done already, skipped", test["name"])
+            rows.append({"name": test["name"], **test["values"],
+                         **json.loads(summary_path.read_text())})
+            continue
+        config = test["config"]
+        key = preparation_key(config)
+        if key not in prepared:
+            prep = Triaxial(config, group)
+            prep.generate()
+            if not prep.imported:
+                prep.expand()
+            prep.consolidate()
+            prepared[key] = checkpoint.capture(prep)
+            log.info("sweep: sample prepared for %s (reused by tests with the same preparation)",
+                     test["name"])
+        triax = Triaxial(config, group, directory)
+        checkpoint.restore(triax, prepared[key])
+        m = config.material
+        triax.sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
+                              m.rolling_plastic_coefficient, m.twisting_stiffness)
+        triax.shear()
+        summary = triax.summary()
+        if group.rank == 0:
+            directory.mkdir(parents=True, exist_ok=True)
+            (directory / "config.toml").write_text(config_to_toml(config))
+        import warp as wp
+
+        from warpdem import __version__
+        attrs = {"config": config_to_toml(config), "warpdem_version": __version__,
+                 "warp_version": wp.__version__, "ranks": group.size}
+        results.write_outputs(triax, directory, summary, attrs)
+        log.info("sweep: %s: phi_m %.2f deg, psi %.2f deg", test["name"],
+                 summary["peak_friction_angle_deg"], summary["dilatancy_angle_deg"])
+        rows.append({"name": test["name"], **test["values"], **summary})
+    group.Free()
+    every = comm.allgather(rows if (comm.rank % size) == 0 else [])
+    merged = {row["name"]: row for part in every for row in part}
+    comm.Barrier()
+    _ = MPI
+    return [merged[t["name"]] for t in tests if t["name"] in merged]
+
+
+def write_table(path: Path, rows: list[dict], keys: list[str]) -> None:
+    """sweep.csv: one row per test, the varied values then the summary values."""
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["name", *keys, *TABLE_KEYS])
+        for row in rows:
+            writer.writerow([row["name"], *[row.get(k) for k in keys],
+                             *[row.get(k) for k in TABLE_KEYS]])
+    tmp.replace(path)
+
+
+def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path]:
+    """Response curves of all tests; for one varied key the four values against it (with
+    Chang's E and nu); for test.confining_pressure the Mohr circles at peak and the envelope."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from warpdem.analysis import shear_curves
+    from warpdem.io.results import read_results
+
+    plots = out / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
+    written = []
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
+    for row in rows:
+        series, _, _ = read_results(out / row["name"] / "results.h5")
+        c = shear_curves(series)
+        label = ", ".join(f"{k.split('.')[-1]}={row[k]}" for k in keys)
+        top.plot(100 * c["axial_strain"], c["deviator_stress"] / 1e3, label=label)
+        bottom.plot(100 * c["axial_strain"], 100 * c["volumetric_strain"])
+    top.set_ylabel("q [kPa]")
+    bottom.set_ylabel("volumetric strain [%]")
+    bottom.set_xlabel("axial strain [%]")
+    top.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(plots / "responses.png", dpi=110)
+    plt.close(fig)
+    written.append(plots / "responses.png")
+    if len(keys) == 1:
+        key = keys[0]
+        x = [row[key] for row in rows]
+        fig, axes = plt.subplots(2, 2, figsize=(9, 7))
+        panels = [("young_modulus_over_y", "E / Y", "chang"), ("poisson_ratio", "nu", "chang_nu"),
+                  ("peak_friction_angle_deg", "phi_m [deg]", None),
+                  ("dilatancy_angle_deg", "psi [deg]", None)]
+        for ax, (name, label, model) in zip(axes.flat, panels, strict=True):
+            ax.plot(x, [row[name] if row[name] is not None else math.nan for row in rows],
+                    "ko-", label="DEM")
+            if model == "chang":
+                ax.plot(x, [row["chang_young_modulus"] / row["young_modulus"]
+                            * row["young_modulus_over_y"] for row in rows], "b--",
+                        label="Chang eq. 13")
+            if model == "chang_nu":
+                ax.plot(x, [row["chang_poisson_ratio"] for row in rows], "b--",
+                        label="Chang eq. 14")
+            ax.set_xlabel(key)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(plots / "values.png", dpi=110)
+        plt.close(fig)
+        written.append(plots / "values.png")
+    if "test.confining_pressure" in keys and len(rows) >= 2:
+        written.append(write_mohr(plots / "mohr.png", rows))
+    return written
+
+
+def mohr_envelope(rows: list[dict]) -> tuple[float, np.ndarray, np.ndarray]:
+    """Cohesionless Mohr-Coulomb fit: s1 = K s3 by least squares, phi = asin((K-1)/(K+1))."""
+    s3 = np.array([row["confining_pressure"] for row in rows], dtype=float)
+    s1 = s3 + np.array([row["peak_deviator_stress"] for row in rows], dtype=float)
+    k = float(s1 @ s3 / (s3 @ s3))
+    return math.degrees(math.asin((k - 1.0) / (k + 1.0))), s1, s3
+
+
+def write_mohr(path: Path, rows: list[dict]) -> Path:
+    import matplotlib.pyplot as plt
+
+    phi, s1, s3 = mohr_envelope(rows)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    t = np.linspace(0, math.pi, 100)
+    for a, b in zip(s1, s3, strict=True):
+        centre, radius = 0.5 * (a + b) / 1e3, 0.5 * (a - b) / 1e3
+        ax.plot(centre + radius * np.cos(t), radius * np.sin(t), "k-")
+    sigma = np.linspace(0, s1.max() / 1e3 * 1.05, 10)
+    ax.plot(sigma, sigma * math.tan(math.radians(phi)), "r--",
+            label=f"Mohr-Coulomb, phi = {phi:.1f} deg")
+    ax.set_xlabel("normal stress [kPa]")
+    ax.set_ylabel("shear stress [kPa]")
+    ax.set_aspect("equal")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
