@@ -8,6 +8,7 @@ unexpected exception on any rank is logged there and aborts the whole job (no ha
 import argparse
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -85,6 +86,23 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--output-dir", default="sweep-out")
     sweep.add_argument("--verbose", action="store_true")
 
+    cal = sub.add_parser("calibrate", help="fit alpha, Y, phi, alpha_r to target E, nu, phi_m, psi")
+    cal.add_argument("--config", help="TOML file of starting settings")
+    cal.add_argument("--preset", help="starting settings: paper (default), quick, tiny")
+    cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    cal.add_argument("--target", action="append", default=[], metavar="NAME=VALUE",
+                     help="young_modulus, poisson_ratio, peak_friction_angle_deg, "
+                          "dilatancy_angle_deg (all four)")
+    cal.add_argument("--tolerance-modulus", type=float, default=0.05,
+                     help="relative tolerance on E [-]")
+    cal.add_argument("--tolerance-poisson", type=float, default=0.02,
+                     help="absolute tolerance on nu [-]")
+    cal.add_argument("--tolerance-angle", type=float, default=1.0,
+                     help="absolute tolerance on phi_m and psi [deg]")
+    cal.add_argument("--budget", type=int, default=40, help="most tests to run")
+    cal.add_argument("--output-dir", default="calibrate-out")
+    cal.add_argument("--verbose", action="store_true")
+
     analyze = sub.add_parser("analyze", help="recompute summary.json from DIR/results.h5")
     analyze.add_argument("directory")
     analyze.add_argument("--elastic-strain", type=float, default=None,
@@ -102,7 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         return _analyze(args)
     comm = _comm()
     _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
-    command = {"triax": _triax, "bench": _bench, "sweep": _sweep}[args.command]
+    command = {"triax": _triax, "bench": _bench, "sweep": _sweep,
+               "calibrate": _calibrate}[args.command]
     return guarded(comm, lambda: command(args, comm))
 
 
@@ -216,6 +235,41 @@ def _sweep(args, comm) -> int:
         sweep.write_sweep_plots(out, rows, keys)
         print(f"{len(rows)} tests; table in {out / 'sweep.csv'}")
     return 0
+
+
+def _calibrate(args, comm) -> int:
+    from warpdem.apps import calibrate
+    from warpdem.apps.sweep import TestRunner
+    from warpdem.config import config_to_dict, config_to_toml, load_config
+
+    targets = calibrate.parse_targets(args.target)
+    for name, value in (("--tolerance-modulus", args.tolerance_modulus),
+                        ("--tolerance-poisson", args.tolerance_poisson),
+                        ("--tolerance-angle", args.tolerance_angle)):
+        if not (value > 0 and math.isfinite(value)):
+            raise ConfigError(f"{name} {value!r}: must be a positive number")
+    if args.budget < 4:
+        raise ConfigError(f"--budget {args.budget}: must be at least 4 tests")
+    config = load_config(args.config, args.preset, args.set)
+    _check_packing(config)
+    _init_warp(config.run.device, args.verbose)
+    tolerances = {"young_modulus": args.tolerance_modulus * targets["young_modulus"],
+                  "poisson_ratio": args.tolerance_poisson,
+                  "peak_friction_angle_deg": args.tolerance_angle,
+                  "dilatancy_angle_deg": args.tolerance_angle}
+    out = Path(args.output_dir)
+    result = calibrate.calibrate(config_to_dict(config), targets, tolerances, args.budget, out,
+                                 TestRunner(comm))
+    if comm.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        calibrate.write_history(out / "calibration.csv", result["history"])
+        (out / "calibrated.toml").write_text(config_to_toml(result["config"]))
+        m = result["config"].material
+        print(f"{'converged' if result['converged'] else 'NOT converged'} after "
+              f"{len(result['history'])} tests: alpha {m.stiffness_ratio:.4g}, Y "
+              f"{m.young_modulus:.4g} Pa, phi {m.friction_angle_deg:.4g} deg, alpha_r "
+              f"{m.rolling_stiffness:.4g}; settings in {out / 'calibrated.toml'}")
+    return 0 if result["converged"] else 4
 
 
 def _check_packing(config) -> None:

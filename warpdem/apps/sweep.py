@@ -93,20 +93,63 @@ def preparation_key(config) -> str:
     return json.dumps(values, sort_keys=True)
 
 
+class TestRunner:
+    """Runs single triaxial tests on a communicator, reusing prepared samples by preparation key.
+
+    Args:
+        comm: communicator of the ranks running each test.
+    """
+
+    def __init__(self, comm):
+        self.comm = comm
+        self.prepared: dict[str, dict] = {}
+        self.preparations = 0
+
+    def run(self, config, directory: Path) -> dict:
+        """Run one test into ``directory`` (collective); returns its summary."""
+        import warp as wp
+
+        from warpdem import __version__
+        from warpdem.apps.triax import Triaxial
+        from warpdem.io import checkpoint, results
+
+        key = preparation_key(config)
+        if key not in self.prepared:
+            prep = Triaxial(config, self.comm)
+            prep.generate()
+            if not prep.imported:
+                prep.expand()
+            prep.consolidate()
+            self.prepared[key] = checkpoint.capture(prep)
+            self.preparations += 1
+            log.info("sweep: sample prepared for %s (reused by tests with the same "
+                     "preparation)", directory.name)
+        triax = Triaxial(config, self.comm, directory)
+        checkpoint.restore(triax, self.prepared[key])
+        m = config.material
+        triax.sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
+                              m.rolling_plastic_coefficient, m.twisting_stiffness)
+        triax.shear()
+        summary = triax.summary()
+        text = config_to_toml(config)
+        if self.comm.rank == 0:
+            directory.mkdir(parents=True, exist_ok=True)
+            (directory / "config.toml").write_text(text)
+        attrs = {"config": text, "warpdem_version": __version__,
+                 "warp_version": wp.__version__, "ranks": self.comm.size}
+        results.write_outputs(triax, directory, summary, attrs)
+        return summary
+
+
 def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> list[dict]:
     """Run (or skip) every test; returns the table rows on every rank of ``comm``."""
-    from mpi4py import MPI
-
-    from warpdem.apps.triax import Triaxial
-    from warpdem.io import checkpoint, results
-
     size = group_size or comm.size
     if comm.size % size:
         raise ConfigError(f"--group-size {size}: must divide the {comm.size} ranks")
     groups = comm.size // size
     color = comm.rank // size
     group = comm.Split(color, comm.rank)
-    prepared: dict[str, dict] = {}
+    runner = TestRunner(group)
     rows = []
     for index, test in enumerate(tests):
         directory = out / test["name"]
@@ -119,33 +162,7 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> lis
             rows.append({"name": test["name"], **test["values"],
                          **json.loads(summary_path.read_text())})
             continue
-        config = test["config"]
-        key = preparation_key(config)
-        if key not in prepared:
-            prep = Triaxial(config, group)
-            prep.generate()
-            if not prep.imported:
-                prep.expand()
-            prep.consolidate()
-            prepared[key] = checkpoint.capture(prep)
-            log.info("sweep: sample prepared for %s (reused by tests with the same preparation)",
-                     test["name"])
-        triax = Triaxial(config, group, directory)
-        checkpoint.restore(triax, prepared[key])
-        m = config.material
-        triax.sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
-                              m.rolling_plastic_coefficient, m.twisting_stiffness)
-        triax.shear()
-        summary = triax.summary()
-        if group.rank == 0:
-            directory.mkdir(parents=True, exist_ok=True)
-            (directory / "config.toml").write_text(config_to_toml(config))
-        import warp as wp
-
-        from warpdem import __version__
-        attrs = {"config": config_to_toml(config), "warpdem_version": __version__,
-                 "warp_version": wp.__version__, "ranks": group.size}
-        results.write_outputs(triax, directory, summary, attrs)
+        summary = runner.run(test["config"], directory)
         log.info("sweep: %s: phi_m %.2f deg, psi %.2f deg", test["name"],
                  summary["peak_friction_angle_deg"], summary["dilatancy_angle_deg"])
         rows.append({"name": test["name"], **test["values"], **summary})
@@ -153,7 +170,6 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> lis
     every = comm.allgather(rows if (comm.rank % size) == 0 else [])
     merged = {row["name"]: row for part in every for row in part}
     comm.Barrier()
-    _ = MPI
     return [merged[t["name"]] for t in tests if t["name"] in merged]
 
 
