@@ -239,7 +239,8 @@ def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path
         fig.savefig(plots / "values.png", dpi=110)
         plt.close(fig)
         written.append(plots / "values.png")
-    if "test.confining_pressure" in keys and len(rows) >= 2:
+    compression = all(row.get("mode") == "compression" for row in rows)
+    if "test.confining_pressure" in keys and len(rows) >= 2 and compression:
         written.append(write_mohr(plots / "mohr.png", rows))
     return written
 
