@@ -194,6 +194,9 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
                      f" {_fmt(h['poisson_ratio'])} | {_fmt(h['peak_friction_angle_deg'])} | "
                      f"{_fmt(h['dilatancy_angle_deg'])} |")
     lines.append("")
+    discussion = Path(__file__).resolve().parents[1] / "docs" / "validation_discussion.md"
+    if discussion.is_file() and results["preset"] != "tiny":
+        lines += [discussion.read_text()]
     path.write_text("\n".join(lines))
 
 
