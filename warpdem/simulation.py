@@ -315,8 +315,6 @@ class Simulation:
         coordination_number: 2 contacts / particles; kinetic_energy: translational plus
         rotational [J]; solid_volume [m^3].
         """
-        if self.needs_rebuild:
-            self.rebuild()  # lists are stale after a load or restore; never changes results
         p = self.particles
         nl = self.neighbor
         if self.domain.send_lists:

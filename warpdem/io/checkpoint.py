@@ -193,6 +193,9 @@ def restore(test, data: dict) -> None:
     sim.wall_force = np.asarray(state["wall_force"])
     sim.wall_stiffness = np.asarray(state["wall_stiffness"])
     sim.wall_contacts = np.asarray(state["wall_contacts"], dtype=np.int64)
+    # lists and ghosts now, so a record made before the next step sees valid ones (rows keep
+    # their particles: ownership was just assigned by position, nothing migrates)
+    sim.rebuild()
     test.sim = sim
     test.phase = state["phase"]
     test.loop = state["loop"]
