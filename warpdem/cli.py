@@ -50,16 +50,21 @@ def _fail(message: str, code: int = EXIT_INPUT) -> int:
     return code
 
 
+def _add_settings(parser: argparse.ArgumentParser) -> None:
+    """The settings flags shared by triax, sweep and calibrate."""
+    parser.add_argument("--config", help="TOML file of settings")
+    parser.add_argument("--preset", help="starting settings: paper (default), quick, tiny")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one setting (TOML value), e.g. test.mode=extension")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m warpdem", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"warpdem {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     triax = sub.add_parser("triax", help="run a numerical triaxial test")
-    triax.add_argument("--config", help="TOML file of settings")
-    triax.add_argument("--preset", help="starting settings: paper (default), quick, tiny")
-    triax.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override one setting (value parsed as TOML), e.g. test.mode=extension")
+    _add_settings(triax)
     triax.add_argument("--output-dir", default="triax-out", help="where results go")
     triax.add_argument("--resume", metavar="DIR",
                        help="continue the interrupted run in DIR from its last checkpoint")
@@ -76,9 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--verbose", action="store_true")
 
     sweep = sub.add_parser("sweep", help="run triaxial tests over values of config fields")
-    sweep.add_argument("--config", help="TOML file of base settings")
-    sweep.add_argument("--preset", help="base settings: paper (default), quick, tiny")
-    sweep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    _add_settings(sweep)
     sweep.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
                        required=True, help="values of one config field (repeat for a grid)")
     sweep.add_argument("--zip", action="store_true", help="pair the --vary lists instead of a grid")
@@ -87,9 +90,7 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--verbose", action="store_true")
 
     cal = sub.add_parser("calibrate", help="fit alpha, Y, phi, alpha_r to target E, nu, phi_m, psi")
-    cal.add_argument("--config", help="TOML file of starting settings")
-    cal.add_argument("--preset", help="starting settings: paper (default), quick, tiny")
-    cal.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    _add_settings(cal)
     cal.add_argument("--target", action="append", default=[], metavar="NAME=VALUE",
                      help="young_modulus, poisson_ratio, peak_friction_angle_deg, "
                           "dilatancy_angle_deg (all four)")
