@@ -132,8 +132,6 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
              "is in docs/triaxial.md).", ""]
     for study, data in results["studies"].items():
         key, rows = data["key"], data["rows"]
-        for row in rows:
-            row["name"] = row["name"]
         sub = out / study
         plots = sweep.write_sweep_plots(sub, [{**r, "name": r["name"].split("/", 1)[1]}
                                               for r in rows], [key])

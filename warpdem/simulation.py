@@ -358,7 +358,7 @@ class Simulation:
         out = np.any((x < self.walls.lower - margin) | (x > self.walls.upper + margin), axis=1)
         return int(self.comm.allreduce(int(out.sum()), op=MPI.SUM))
 
-    def gather(self, names: list[str]) -> dict[str, np.ndarray] | None:
+    def gather(self, names: list[str]) -> dict[str, np.ndarray]:
         """Owned fields of all ranks sorted by pid, on every rank."""
         pid = self.owned("pid")
         out = {"pid": np.sort(np.concatenate(self.comm.allgather(pid)))} if self.comm.size > 1 \

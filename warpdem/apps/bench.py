@@ -33,10 +33,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     config = bench_config(particles, packing, device, seed)
     test = Triaxial(config, comm)
     tick = time.perf_counter()
-    test.generate()
-    if not test.imported:
-        test.expand()
-    test.consolidate()
+    test.prepare()
     prepare_time = time.perf_counter() - tick
     sim = test.sim
     sim.walls.set_stress((0, 1), config.test.confining_pressure)

@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from warpdem.config import ConfigError, build_config, config_to_dict, config_to_toml
+from warpdem.config import ConfigError, build_config, config_to_toml
 
 log = logging.getLogger(__name__)
 
@@ -228,9 +228,3 @@ def write_history(path: Path, history: list[dict]) -> None:
         writer.writeheader()
         writer.writerows(history)
 
-
-def base_values(config) -> dict:
-    return config_to_dict(config)
-
-
-__all__ = ["calibrate", "parse_targets", "write_history", "base_values", "config_to_toml"]

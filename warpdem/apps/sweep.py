@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from warpdem.config import ConfigError, config_to_toml, load_config, parse_assignment
+from warpdem.config import (ConfigError, config_to_dict, config_to_toml, load_config,
+                            parse_assignment)
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +86,7 @@ def _toml(value) -> str:
 
 def preparation_key(config) -> str:
     """Settings that decide the prepared sample (everything but PREPARATION_FREE and output)."""
-    values = json.loads(json.dumps(__import__("dataclasses").asdict(config), default=str))
+    values = json.loads(json.dumps(config_to_dict(config), default=str))
     values.pop("output")
     for dotted in PREPARATION_FREE:
         table, key = dotted.split(".")
@@ -116,10 +117,7 @@ class TestRunner:
         key = preparation_key(config)
         if key not in self.prepared:
             prep = Triaxial(config, self.comm)
-            prep.generate()
-            if not prep.imported:
-                prep.expand()
-            prep.consolidate()
+            prep.prepare()
             self.prepared[key] = checkpoint.capture(prep)
             self.preparations += 1
             log.info("sweep: sample prepared for %s (reused by tests with the same "

@@ -341,6 +341,13 @@ class Triaxial:
         if self.checkpoints is not None:
             self.checkpoints.maybe_write(self)
 
+    def prepare(self) -> None:
+        """Phases 0-2: generate (or import), expand unless imported, consolidate."""
+        self.generate()
+        if not self.imported:
+            self.expand()
+        self.consolidate()
+
     # ---- whole test -----------------------------------------------------------------------
 
     def run(self, resume: bool = False) -> dict:

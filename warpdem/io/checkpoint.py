@@ -38,11 +38,7 @@ def _gather(sim) -> dict:
     owned = len(pid)
     nl = sim.neighbor
     width = comm.allreduce(nl.slots, op=MPI.MAX)
-    out = {}
-    for name in EXCHANGE_FIELDS + LAST_STEP:
-        values = sim.owned(name)
-        flat = values.reshape(owned, int(np.prod(values.shape[1:])))
-        out[name] = gather_by_pid(comm, pid, flat).reshape((-1,) + values.shape[1:])
+    out = sim.gather([n for n in EXCHANGE_FIELDS + LAST_STEP if n != "pid"])
     rows = nl.host_rows(np.arange(owned))
     for name in HISTORY:
         values = rows[name]

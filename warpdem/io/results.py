@@ -20,10 +20,6 @@ CURVE_COLUMNS = ["step", "time", "phase", "axial_strain", "volumetric_strain", "
                  "coordination_number", "unbalanced_force"]
 
 
-def _replace(tmp: Path, final: Path) -> None:
-    os.replace(tmp, final)
-
-
 def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> None:
     """Write results.h5 atomically."""
     import h5py
@@ -39,7 +35,7 @@ def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> 
                 group.create_dataset(name, data=np.asarray(values))
         for key, value in attrs.items():
             f.attrs[key] = value
-    _replace(tmp, path)
+    os.replace(tmp, path)
 
 
 def read_results(path: Path) -> tuple[dict, dict, dict]:
@@ -62,7 +58,7 @@ def write_curves(path: Path, series: dict) -> None:
         for row in zip(*columns):
             f.write(",".join(repr(float(v)) if not isinstance(v, np.integer) else str(v)
                              for v in row) + "\n")
-    _replace(tmp, path)
+    os.replace(tmp, path)
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -76,7 +72,7 @@ def write_json(path: Path, data: dict) -> None:
 
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps({k: clean(v) for k, v in data.items()}, indent=2) + "\n")
-    _replace(tmp, path)
+    os.replace(tmp, path)
 
 
 def write_plots(directory: Path, curves: dict, summary: dict) -> list[Path]:
