@@ -54,14 +54,14 @@ def sheared_sample(comm):
 def history_by_pair(sim):
     """{(pid, partner pid): (shear, rolling)} of every touching pair, gathered."""
     nl = sim.neighbor
-    count = nl.partner_count.numpy()
+    rows = nl.host_rows(np.arange(sim.particles.owned_count))
     out = {}
     for row, p in enumerate(sim.owned("pid")):
-        for k in range(count[row]):
-            shear = nl.history("shear").numpy()[row, k]
+        for k in range(rows["partner_count"][row]):
+            shear = rows["shear"][row, k]
             if np.any(shear != 0):
-                key = (int(p), int(nl.history("partner_pid").numpy()[row, k]))
-                out[key] = (tuple(shear), tuple(nl.history("rolling").numpy()[row, k]))
+                key = (int(p), int(rows["partner_pid"][row, k]))
+                out[key] = (tuple(shear), tuple(rows["rolling"][row, k]))
     merged = {}
     for part in sim.comm.allgather(out):
         merged.update(part)

@@ -1,7 +1,10 @@
 """Bytes per particle of one rank: Warp arrays after a rebuild and a few steps, and the growth
-of the process's resident memory, on a jittered cubic lattice of N spheres (no preparation).
+of the process's resident memory, on a jittered cubic lattice of N spheres (no preparation),
+or, with ``--tile FILE``, on copies of a dense 'x y z r' packing (for example a consolidated
+bench sample) stacked k x k x k for the smallest k giving at least N spheres.
 
     python scripts/bench_memory.py 10000 1000000
+    python scripts/bench_memory.py --tile bench10000.txt 10000 1000000
 """
 
 import json
@@ -21,7 +24,20 @@ def lattice(n: int, seed: int = 1):
     return x - x.mean(axis=0), r
 
 
-def main(sizes: list[int]) -> None:
+def tiled(path: str, n: int):
+    from warpdem.packing import read_packing
+
+    x0, r0 = read_packing(path)
+    period = x0.max(axis=0) - x0.min(axis=0) + 2.0 * r0.max()
+    k = 1
+    while k**3 * len(r0) < n:
+        k += 1
+    shifts = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (x0[None, :, :] + shifts[:, None, :] * period).reshape(-1, 3)
+    return x - x.mean(axis=0), np.tile(r0, len(shifts))
+
+
+def main(sizes: list[int], tile: str | None = None) -> None:
     import warp as wp
 
     wp.config.quiet = True
@@ -29,18 +45,24 @@ def main(sizes: list[int]) -> None:
 
     for n in sizes:
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        x, r = lattice(n)
+        x, r = tiled(tile, n) if tile else lattice(n)
         sim = scene(x, r, young=8e8, lower=x.min(0) - 0.2e-3, upper=x.max(0) + 0.2e-3,
                     skin_ratio=0.1)
         sim.set_contact(0.1, 22.0, rolling=0.6)
         sim.step(3)
         after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         count = len(r)
+        pairs = int(sim.neighbor.partner_count.numpy()[:count].sum())
         print(json.dumps({"particles": count, "slots": sim.neighbor.slots,
+                          "listed_pairs_per_particle": pairs / count,
                           "array_bytes_per_particle": sim.memory_bytes() / count,
                           "peak_rss_growth_bytes_per_particle": (after - before) * 1024 / count}))
         del sim
 
 
 if __name__ == "__main__":
-    main([int(v) for v in sys.argv[1:]] or [10000, 1000000])
+    args = sys.argv[1:]
+    tile = None
+    if args[:1] == ["--tile"]:
+        tile, args = args[1], args[2:]
+    main([int(v) for v in args] or [10000, 1000000], tile)

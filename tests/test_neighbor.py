@@ -17,7 +17,7 @@ def listed(sim):
     nl = sim.neighbor
     pid = sim.owned("pid")
     count = nl.partner_count.numpy()[: len(pid)]
-    partners = nl.history("partner_pid").numpy()
+    partners = nl.history("partner_pid")
     out = {}
     for row, p in enumerate(pid):
         ids = partners[row, : count[row]].tolist()
@@ -59,19 +59,19 @@ def test_history_survives_rebuild_by_pid():
     set_owned(sim, "velocity", [[0, 0, 0], [0, 1e-3, 0], [1e-3, 0, 0]])
     for _ in range(30):
         sim.compute_forces()
-    before = sim.neighbor.history("shear").numpy()[:3].copy()
-    pids_before = sim.neighbor.history("partner_pid").numpy()[:3].copy()
+    before = sim.neighbor.history("shear")[:3].copy()
+    pids_before = sim.neighbor.history("partner_pid")[:3].copy()
     # a newcomer with a lower pid than every partner of sphere 0 is impossible (pids are 0..2),
     # so add a far-away sphere and rebuild twice: the same pids must carry the same history
     sim.rebuild()
     sim.rebuild()
-    after = sim.neighbor.history("shear").numpy()[:3]
-    assert np.array_equal(sim.neighbor.history("partner_pid").numpy()[:3], pids_before)
+    after = sim.neighbor.history("shear")[:3]
+    assert np.array_equal(sim.neighbor.history("partner_pid")[:3], pids_before)
     assert np.abs(before).max() > 0
     np.testing.assert_array_equal(after, before)
     # and the next force call continues from the stored value (no reset)
     sim.compute_forces()
-    assert np.abs(sim.neighbor.history("shear").numpy()[:3]).max() > np.abs(before).max()
+    assert np.abs(sim.neighbor.history("shear")[:3]).max() > np.abs(before).max()
 
 
 def test_history_follows_partner_when_slots_shift():
@@ -84,15 +84,15 @@ def test_history_follows_partner_when_slots_shift():
     set_owned(sim, "velocity", [[0, 0, 0], [0, 0, 0], [0, 1e-3, 0]])
     for _ in range(20):
         sim.compute_forces()
-    shear_02 = sim.neighbor.history("shear").numpy()[0, 0].copy()
+    shear_02 = sim.neighbor.history("shear")[0, 0].copy()
     # bring pid 1 near sphere 0 on the other side: it takes slot 0, pid 2 moves to slot 1
     x[1] = [-(2 * r + 1e-7), 0, 0]
     set_owned(sim, "position", x)
     sim.rebuild()
-    partners = sim.neighbor.history("partner_pid").numpy()[0, :2].tolist()
+    partners = sim.neighbor.history("partner_pid")[0, :2].tolist()
     assert partners == [1, 2]
-    np.testing.assert_array_equal(sim.neighbor.history("shear").numpy()[0, 1], shear_02)
-    assert np.abs(sim.neighbor.history("shear").numpy()[0, 0]).max() == 0.0
+    np.testing.assert_array_equal(sim.neighbor.history("shear")[0, 1], shear_02)
+    assert np.abs(sim.neighbor.history("shear")[0, 0]).max() == 0.0
 
 
 def test_pair_forces_are_equal_and_opposite_in_a_dense_packing():

@@ -140,9 +140,7 @@ class Simulation:
         p.set_rows("radius", r)
         p.set_rows("mass", mass)
         p.set_rows("inertia", 0.4 * mass * r**2)
-        self.neighbor.partner_count.zero_()
-        for array in self.neighbor.current.values():
-            array.zero_()
+        self.neighbor.clear()
         self.r_max = max_all(self.comm, float(r.max()) if count else 0.0)
         r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
         self.stiffness_resolution = self.params.young * max(r_mean, 1e-300) * 2.0**-FIXED_POINT_BITS
@@ -155,14 +153,8 @@ class Simulation:
         wp.copy(p.position_start, p.position, count=p.owned_count)
 
     def memory_bytes(self) -> int:
-        """Bytes held by this rank's Warp arrays (particles, slots, cells, buffers)."""
-        arrays = list(self.particles.arrays.values())
-        nl = self.neighbor
-        arrays += list(nl.current.values()) + list(nl.spare.values())
-        arrays += [nl.partner_row, nl.partner_count, nl.old_count, nl.cell_of, nl.cell_items,
-                   nl.visit]
-        arrays += [getattr(nl, name) for name in ("cell_count", "cell_start", "cell_cursor")
-                   if hasattr(nl, name)]
+        """Bytes held by this rank's Warp arrays (particles, pair lists, cells, buffers)."""
+        arrays = list(self.particles.arrays.values()) + self.neighbor.arrays()
         return int(sum(a.capacity if hasattr(a, "capacity") and a.capacity else
                        a.size * wp.types.type_size_in_bytes(a.dtype) for a in arrays))
 
@@ -215,12 +207,12 @@ class Simulation:
             return self._launches
         p = self.particles
         nl = self.neighbor
-        history = nl.current
+        history = nl.current.entries
         owned = p.owned_count
         forces = wp.launch(
             compute_contact_forces, dim=p.total_count,
             inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                    nl.partner_row, nl.partner_count, owned, self.params,
+                    nl.partner_row, nl.row_start, nl.partner_count, owned, self.params,
                     Vec3(*self.walls.lower), Vec3(*self.walls.upper),
                     Real(self.force_resolution), Real(self.stiffness_resolution)],
             outputs=[history["shear"], history["rolling"], history["twisting"],
@@ -323,8 +315,8 @@ class Simulation:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
         wp.launch(measure_contacts, dim=p.total_count,
-                  inputs=[nl.visit, p.position, p.radius, nl.partner_row, nl.partner_count,
-                          nl.current["shear"], self.params.young],
+                  inputs=[nl.visit, p.position, p.radius, nl.partner_row, nl.row_start,
+                          nl.partner_count, nl.current.entries["shear"], self.params.young],
                   outputs=[p.contact_force_sum, p.contact_number], device=self.device)
         pid = self.owned("pid")
         f = self.owned("force")

@@ -1,6 +1,9 @@
 """Contact force kernel: sphere-sphere pairs from half lists and sphere-wall contacts (six
 frictionless axis-aligned planes), with exact wall sums.
 
+Row a's pairs are the entries [row_start[a], row_start[a] + partner_count[a]) of the flat
+pair arrays (compressed rows, laid out in visit order by the neighbour build).
+
 Each pair is evaluated once per rank, in canonical orientation (a = lower pid, whose row holds
 the pair), so two ranks sharing a pair across a boundary compute bit-identical values. Rows are
 visited in ascending pid (``visit``) and forces are scattered to both particles by plain adds:
@@ -51,7 +54,8 @@ def compute_contact_forces(
     velocity: wp.array(dtype=Vec3),
     angular_velocity: wp.array(dtype=Vec3),
     radius: wp.array(dtype=Real),
-    partner_row: wp.array2d(dtype=wp.int32),
+    partner_row: wp.array(dtype=wp.int32),
+    row_start: wp.array(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
     owned_count: int,
     params: ContactParams,
@@ -60,31 +64,31 @@ def compute_contact_forces(
     force_resolution: Real,
     stiffness_resolution: Real,
     # outputs
-    shear: wp.array2d(dtype=Vec3),
-    rolling: wp.array2d(dtype=Vec3),
-    twisting: wp.array2d(dtype=Real),
-    contact_normal: wp.array2d(dtype=Vec3),
+    shear: wp.array(dtype=Vec3),
+    rolling: wp.array(dtype=Vec3),
+    twisting: wp.array(dtype=Real),
+    contact_normal: wp.array(dtype=Vec3),
     force: wp.array(dtype=Vec3),
     torque: wp.array(dtype=Vec3),
     wall_sum: wp.array(dtype=wp.int64),
 ):
     a = visit[wp.tid()]
     zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
-    count = wp.min(partner_count[a], partner_row.shape[1])
     dt = params.dt
-    for k in range(count):
-        b = partner_row[a, k]
+    e0 = row_start[a]
+    for k in range(e0, e0 + partner_count[a]):
+        b = partner_row[k]
         d = position[b] - position[a]
         distance = wp.length(d)
         overlap = radius[a] + radius[b] - distance
         if overlap <= Real(0.0):
             # clear the history once, when the contact opens (a stored normal marks a contact)
-            n_old = contact_normal[a, k]
+            n_old = contact_normal[k]
             if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
-                shear[a, k] = zero
-                rolling[a, k] = zero
-                twisting[a, k] = Real(0.0)
-                contact_normal[a, k] = zero
+                shear[k] = zero
+                rolling[k] = zero
+                twisting[k] = Real(0.0)
+                contact_normal[k] = zero
             continue
         n = d * (Real(1.0) / distance)
         kn = normal_stiffness(radius[a], radius[b], params.young)
@@ -98,10 +102,10 @@ def compute_contact_forces(
         branch_b = -(radius[b] - Real(0.5) * overlap) * n
         v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
         du = (v_rel - wp.dot(v_rel, n) * n) * dt
-        n_old = contact_normal[a, k]
+        n_old = contact_normal[k]
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
-        fs_old = shear[a, k]
-        mr_old = rolling[a, k]
+        fs_old = shear[k]
+        mr_old = rolling[k]
         if wp.dot(n_old, n_old) > Real(0.0):
             fs_old = rotate_history(fs_old, n_old, n, spin_dt)
             mr_old = rotate_history(mr_old, n_old, n, spin_dt)
@@ -118,11 +122,11 @@ def compute_contact_forces(
             moment = rolling_incremental(mr_old, rotation - twist_angle * n, kr, limit)
         if params.twisting_stiffness > Real(0.0):
             ktw = params.twisting_stiffness * radius[a] * radius[b] * ks
-            mt = twisting_incremental(twisting[a, k], twist_angle, ktw)
-        shear[a, k] = fs
-        rolling[a, k] = moment
-        twisting[a, k] = mt
-        contact_normal[a, k] = n
+            mt = twisting_incremental(twisting[k], twist_angle, ktw)
+        shear[k] = fs
+        rolling[k] = moment
+        twisting[k] = mt
+        contact_normal[k] = n
         # force on b; a gets the opposite. Torques about the centres act at the contact point.
         f_b = fn * n + fs
         m_total = moment + mt * n
@@ -163,9 +167,10 @@ def measure_contacts(
     visit: wp.array(dtype=wp.int32),
     position: wp.array(dtype=Vec3),
     radius: wp.array(dtype=Real),
-    partner_row: wp.array2d(dtype=wp.int32),
+    partner_row: wp.array(dtype=wp.int32),
+    row_start: wp.array(dtype=wp.int32),
     partner_count: wp.array(dtype=wp.int32),
-    shear: wp.array2d(dtype=Vec3),
+    shear: wp.array(dtype=Vec3),
     young: Real,
     # outputs
     contact_force_sum: wp.array(dtype=Real),
@@ -175,12 +180,13 @@ def measure_contacts(
     stored shear (diagnostics, at record intervals). Zero both outputs first; rows are visited
     in ascending pid and the sums scattered serially, like the forces."""
     a = visit[wp.tid()]
-    for k in range(wp.min(partner_count[a], partner_row.shape[1])):
-        b = partner_row[a, k]
+    e0 = row_start[a]
+    for k in range(e0, e0 + partner_count[a]):
+        b = partner_row[k]
         overlap = radius[a] + radius[b] - wp.length(position[b] - position[a])
         if overlap > Real(0.0):
             fn = normal_stiffness(radius[a], radius[b], young) * overlap
-            fs = shear[a, k]
+            fs = shear[k]
             magnitude = wp.sqrt(fn * fn + wp.dot(fs, fs))
             wp.atomic_add(contact_force_sum, a, magnitude)
             wp.atomic_add(contact_force_sum, b, magnitude)

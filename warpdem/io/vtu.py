@@ -20,6 +20,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from mpi4py import MPI
 
+from warpdem.neighbor.pairs import entry_index
+
 VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64",
              np.dtype(np.int32): "Int32"}
 
@@ -63,21 +65,17 @@ def contact_network(sim) -> dict:
     r = p.host("radius")
     pid = p.host("pid")
     count = nl.partner_count.numpy()[:owned]
-    slots = nl.partner_row.shape[1]
-    rows = np.repeat(np.arange(owned), count)
-    ks = np.concatenate([np.arange(c) for c in count]) if owned else np.zeros(0, np.int64)
-    keep = ks < slots
-    rows, ks = rows[keep], ks[keep]
-    j = nl.partner_row.numpy()[rows, ks]
+    rows, _, entry = entry_index(nl.row_start.numpy()[:owned], count)
+    j = nl.partner_row.numpy()[entry]
     lower = pid[rows] < pid[j]
-    rows, ks, j = rows[lower], ks[lower], j[lower]
+    rows, entry, j = rows[lower], entry[lower], j[lower]
     d = x[j] - x[rows]
     overlap = r[rows] + r[j] - np.linalg.norm(d, axis=1)
     touching = overlap > 0
-    rows, ks, j, overlap = rows[touching], ks[touching], j[touching], overlap[touching]
+    rows, entry, j, overlap = rows[touching], entry[touching], j[touching], overlap[touching]
     kn = 2.0 * sim.params.young * r[rows] * r[j] / (r[rows] + r[j])
-    shear = nl.history("shear").numpy()[rows, ks]
-    rolling = nl.history("rolling").numpy()[rows, ks]
+    shear = nl.current.entries["shear"].numpy()[entry]
+    rolling = nl.current.entries["rolling"].numpy()[entry]
     return {"a": x[rows], "b": x[j], "pid_a": pid[rows], "pid_b": pid[j],
             "normal_force": kn * overlap, "shear_force": np.linalg.norm(shear, axis=1),
             "rolling_moment": np.linalg.norm(rolling, axis=1)}

@@ -5,7 +5,8 @@ as wide as the largest search distance 2 R_max + skin. The list of a row is a ha
 row of higher pid within R_i + R_j + skin, sorted by partner pid, keeping only pairs with at
 least one owned row (so ghost rows list owned partners only). When a row has more candidates
 than slots the kernel keeps counting without writing, so the host can grow the slots and redo
-the build. History of the previous list is carried over by matching partner pids.
+the build. ``compact_pairs`` then copies the rows into compressed storage and carries the
+history of the previous list over by matching partner pids.
 """
 
 import warp as wp
@@ -77,22 +78,15 @@ def build_verlet_list(
     grid: Grid,
     skin: Real,
     owned_count: int,
-    old_pid: wp.array2d(dtype=wp.int64),
-    old_count: wp.array(dtype=wp.int32),
-    old_shear: wp.array2d(dtype=Vec3),
-    old_rolling: wp.array2d(dtype=Vec3),
-    old_twisting: wp.array2d(dtype=Real),
-    old_normal: wp.array2d(dtype=Vec3),
     # outputs
     partner_row: wp.array2d(dtype=wp.int32),
     partner_pid: wp.array2d(dtype=wp.int64),
     partner_count: wp.array(dtype=wp.int32),
-    shear: wp.array2d(dtype=Vec3),
-    rolling: wp.array2d(dtype=Vec3),
-    twisting: wp.array2d(dtype=Real),
-    contact_normal: wp.array2d(dtype=Vec3),
     demand: wp.array(dtype=wp.int32),
 ):
+    """Per row: the partners of the half list in ascending pid, in the row's scratch columns;
+    ``partner_count`` gets the full count even past the scratch width (then nothing past it
+    is written), ``demand`` the largest count."""
     i = wp.tid()
     slots = partner_row.shape[1]
     x = position[i]
@@ -140,23 +134,50 @@ def build_verlet_list(
                         count = count + 1
     partner_count[i] = count
     wp.atomic_max(demand, 0, count)
-    if count > slots:
-        return
-    # carry history over by partner pid (both rows sorted: merge)
+
+
+@wp.kernel(enable_backward=False)
+def compact_pairs(
+    build_row: wp.array2d(dtype=wp.int32),
+    build_pid: wp.array2d(dtype=wp.int64),
+    count: wp.array(dtype=wp.int32),
+    start: wp.array(dtype=wp.int32),
+    old_start: wp.array(dtype=wp.int32),
+    old_count: wp.array(dtype=wp.int32),
+    old_pid: wp.array(dtype=wp.int64),
+    old_shear: wp.array(dtype=Vec3),
+    old_rolling: wp.array(dtype=Vec3),
+    old_twisting: wp.array(dtype=Real),
+    old_normal: wp.array(dtype=Vec3),
+    # outputs
+    partner_row: wp.array(dtype=wp.int32),
+    partner_pid: wp.array(dtype=wp.int64),
+    shear: wp.array(dtype=Vec3),
+    rolling: wp.array(dtype=Vec3),
+    twisting: wp.array(dtype=Real),
+    contact_normal: wp.array(dtype=Vec3),
+):
+    """Copy row i's scratch columns to its entries [start, start + count) and carry history
+    over from the row's previous entries by partner pid (both pid-sorted: a merge)."""
+    i = wp.tid()
     zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
-    m = int(0)
-    old_n = wp.min(old_count[i], old_pid.shape[1])
-    for k in range(count):
-        pk = partner_pid[i, k]
-        while m < old_n and old_pid[i, m] < pk:
+    e0 = start[i]
+    m = old_start[i]
+    m_end = m + old_count[i]
+    for k in range(count[i]):
+        e = e0 + k
+        pk = build_pid[i, k]
+        partner_row[e] = build_row[i, k]
+        partner_pid[e] = pk
+        while m < m_end and old_pid[m] < pk:
             m = m + 1
-        if m < old_n and old_pid[i, m] == pk:
-            shear[i, k] = old_shear[i, m]
-            rolling[i, k] = old_rolling[i, m]
-            twisting[i, k] = old_twisting[i, m]
-            contact_normal[i, k] = old_normal[i, m]
+        if m < m_end and old_pid[m] == pk:
+            shear[e] = old_shear[m]
+            rolling[e] = old_rolling[m]
+            twisting[e] = old_twisting[m]
+            contact_normal[e] = old_normal[m]
         else:
-            shear[i, k] = zero
-            rolling[i, k] = zero
-            twisting[i, k] = Real(0.0)
-            contact_normal[i, k] = zero
+            shear[e] = zero
+            rolling[e] = zero
+            twisting[e] = Real(0.0)
+            contact_normal[e] = zero

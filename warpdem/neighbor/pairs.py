@@ -1,19 +1,25 @@
-"""Verlet neighbour list with per-particle, pid-keyed contact-history slots.
+"""Verlet neighbour list with pid-keyed contact history stored in compressed rows.
 
 Invariants:
 - Half list: row i (owned or ghost) lists every row j of higher pid with
   |x_j - x_i| < R_i + R_j + skin at build time, in ascending partner pid, if i or j is owned;
   so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
-- History (shear force, rolling and twisting moments, last normal) of a pair lives in the slot
-  of its lower-pid particle; ghost rows receive their owner's slots when they are created; a
-  rebuild carries history over by partner pid, so rebuild timing never changes results.
+- Storage: row i's pairs are the entries [start[i], start[i] + count[i]) of flat entry arrays
+  (partner row, partner pid, shear force, rolling and twisting moments, last normal); after a
+  build the rows are laid out in ascending pid, the order the force kernel walks them, so a
+  step streams the history once with no unused slots.
+- History of a pair lives in the entry of its lower-pid particle; ghost rows receive their
+  owner's entries when they are created; a rebuild carries history over by partner pid, so
+  rebuild timing never changes results.
 - ``visit`` lists the rows in ascending pid: the force kernel walks pairs in that order.
-- Slots never truncate silently: the build kernel counts past capacity; the host takes the
-  largest demand over all ranks, grows every rank's slots together (keeping history) and redoes
-  the build.
+- The build writes each row's candidates into a per-row scratch of ``slots`` columns first and
+  never truncates silently: the build kernel counts past capacity; the host takes the largest
+  demand over all ranks, grows every rank's scratch together and redoes the build.
+- Rows edited by migration or ghost creation (``set_host_rows``) get new entries appended; the
+  next build compacts them.
 
-Cost: one counting sort of all rows into cells, then 27 cells per owned row.
+Cost: one counting sort of all rows into cells, then 27 cells per row, then one compaction.
 """
 
 import logging
@@ -35,7 +41,10 @@ HISTORY_FIELDS = {
     "twisting": Real,
     "contact_normal": Vec3,
 }
-"""Per-slot arrays that carry contact history (they move with a migrating particle)."""
+"""Per-pair arrays that carry contact history (they move with a migrating particle)."""
+
+ENTRY_FIELDS = {"partner_row": wp.int32, **HISTORY_FIELDS}
+"""Per-pair arrays of a contact store: the partner's row (rebuilt by every build) and history."""
 
 
 def write_back(array: wp.array, host: np.ndarray) -> None:
@@ -44,13 +53,78 @@ def write_back(array: wp.array, host: np.ndarray) -> None:
         array.assign(host)
 
 
+def row_offsets(count: np.ndarray) -> np.ndarray:
+    """Exclusive prefix sum of per-row counts (int64)."""
+    out = np.zeros(len(count), dtype=np.int64)
+    np.cumsum(count[:-1], out=out[1:])
+    return out
+
+
+def entry_index(start: np.ndarray, count: np.ndarray):
+    """For rows with these starts and counts: (row position, column, entry index) of every
+    entry, row by row."""
+    count = np.asarray(count, dtype=np.int64)
+    total = int(count.sum())
+    rows = np.repeat(np.arange(len(count)), count)
+    columns = np.arange(total) - np.repeat(row_offsets(count), count)
+    return rows, columns, np.repeat(np.asarray(start, dtype=np.int64), count) + columns
+
+
+class ContactStore:
+    """Pair entries of one rank in compressed rows (see the module invariants)."""
+
+    def __init__(self, device: str):
+        self.device = device
+        self.start = wp.zeros(0, dtype=wp.int32, device=device)
+        self.count = wp.zeros(0, dtype=wp.int32, device=device)
+        self.entries = {name: wp.zeros(0, dtype=dtype, device=device)
+                        for name, dtype in ENTRY_FIELDS.items()}
+        self.used = 0
+        """Entries in use (rows point into [0, used))."""
+
+    @property
+    def entry_capacity(self) -> int:
+        return self.entries["partner_pid"].shape[0]
+
+    def reserve_rows(self, capacity: int) -> None:
+        """Room for ``capacity`` rows, keeping the rows' starts and counts."""
+        if capacity <= self.start.shape[0]:
+            return
+        for name in ("start", "count"):
+            old = getattr(self, name)
+            new = wp.zeros(capacity, dtype=wp.int32, device=self.device)
+            if old.shape[0]:
+                wp.copy(new, old, count=old.shape[0])
+            setattr(self, name, new)
+
+    def reserve_entries(self, count: int, keep: bool) -> None:
+        """Room for ``count`` entries; ``keep`` copies the entries in use."""
+        if count <= self.entry_capacity:
+            return
+        capacity = grow_capacity(count, self.entry_capacity)
+        for name, dtype in ENTRY_FIELDS.items():
+            new = wp.zeros(capacity, dtype=dtype, device=self.device)
+            if keep and self.used:
+                wp.copy(new, self.entries[name], count=self.used)
+            self.entries[name] = new
+
+    def clear(self) -> None:
+        """No row has entries."""
+        self.count.zero_()
+        self.used = 0
+
+    def arrays(self) -> list[wp.array]:
+        return [self.start, self.count, *self.entries.values()]
+
+
 class NeighborList:
-    """Verlet list of the owned rows of one rank.
+    """Verlet list of the rows of one rank.
 
     Args:
-        comm: communicator over which slot growth is agreed.
+        comm: communicator over which scratch growth is agreed.
         capacity: particle rows to allocate for.
-        slots: initial slots per particle.
+        slots: initial scratch columns per row (the most partners a build can list per row
+            before it regrows).
         skin: Verlet skin [m].
         device: Warp device.
     """
@@ -64,51 +138,53 @@ class NeighborList:
         self.cell_capacity = 0
         self.builds = 0
         self.regrows = 0
-        self.current: dict[str, wp.array] = {}
-        self.spare: dict[str, wp.array] = {}
-        self.partner_row = None
-        self.partner_count = None
-        self.old_count = None
+        self.rows = 0
+        """Rows listed by the last build."""
+        self.current = ContactStore(device)
+        self.spare = ContactStore(device)
+        self.build_row = None
+        self.build_pid = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
         self.visit = wp.zeros(0, dtype=wp.int32, device=device)
         self.reserve(capacity, self.slots)
 
-    def _allocate(self, capacity: int, slots: int) -> dict[str, wp.array]:
-        return {
-            name: wp.zeros((capacity, slots), dtype=dtype, device=self.device)
-            for name, dtype in HISTORY_FIELDS.items()
-        }
+    @property
+    def partner_row(self) -> wp.array:
+        """Partner row of every entry of the current list."""
+        return self.current.entries["partner_row"]
+
+    @property
+    def partner_count(self) -> wp.array:
+        """Entries per row of the current list."""
+        return self.current.count
+
+    @property
+    def row_start(self) -> wp.array:
+        """First entry of each row of the current list."""
+        return self.current.start
 
     def reserve(self, capacity: int, slots: int) -> None:
-        """Grow rows and/or slots, keeping the history in use."""
-        if capacity <= self.capacity and slots <= self.slots and self.current:
+        """Grow rows and/or the build scratch, keeping the history in use."""
+        if capacity <= self.capacity and slots <= self.slots and self.build_row is not None:
             return
         new_capacity = max(capacity, self.capacity)
         if new_capacity > self.capacity:
             new_capacity = grow_capacity(new_capacity, self.capacity)
-        new_slots = max(slots, self.slots)
-        current = self._allocate(new_capacity, new_slots)
-        if self.current:
-            rows = min(self.capacity, new_capacity)
-            for name, array in self.current.items():
-                host = current[name].numpy()
-                host[:rows, : self.slots] = array.numpy()[:rows]
-                write_back(current[name], host)
-        counts = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
-        old_counts = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
-        if self.partner_count is not None:
-            wp.copy(counts, self.partner_count, count=self.capacity)
-            wp.copy(old_counts, self.old_count, count=self.capacity)
-        self.current = current
-        self.spare = self._allocate(new_capacity, new_slots)
-        self.partner_row = wp.full((new_capacity, new_slots), -1, dtype=wp.int32,
-                                   device=self.device)
-        self.partner_count = counts
-        self.old_count = old_counts
+        self.slots = max(slots, self.slots)
+        for store in (self.current, self.spare):
+            store.reserve_rows(new_capacity)
+        self.build_row = wp.full((new_capacity, self.slots), -1, dtype=wp.int32,
+                                 device=self.device)
+        self.build_pid = wp.zeros((new_capacity, self.slots), dtype=wp.int64, device=self.device)
         self.cell_of = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         self.cell_items = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         self.capacity = new_capacity
-        self.slots = new_slots
+
+    def clear(self) -> None:
+        """Forget every pair and its history (a new particle set)."""
+        self.current.clear()
+        self.spare.clear()
+        self.rows = 0
 
     def _reserve_cells(self, cells: int) -> None:
         if cells <= self.cell_capacity:
@@ -131,7 +207,7 @@ class NeighborList:
         return grid
 
     def build(self, particles: Particles, lower: np.ndarray, upper: np.ndarray, r_max: float):
-        """Rebuild the half lists of every row in use; grows slots on overflow.
+        """Rebuild the half lists of every row in use; grows the scratch on overflow.
 
         ``lower``/``upper`` bound the rows (subdomain plus halo); rows outside are clamped into
         edge cells, which keeps the search complete.
@@ -142,7 +218,7 @@ class NeighborList:
         grid = self.make_grid(lower, upper, 2.0 * r_max + self.skin)
         cells = grid.nx * grid.ny * grid.nz
         self._reserve_cells(cells)
-        wp.copy(self.old_count, self.partner_count)
+        old, new = self.current, self.spare
         while True:
             # binning is redone after a regrowth, which reallocates the per-row arrays
             self.cell_count.zero_()
@@ -153,21 +229,15 @@ class NeighborList:
             wp.launch(kernels.fill_cells, dim=total, inputs=[self.cell_of, self.cell_start],
                       outputs=[self.cell_cursor, self.cell_items], device=self.device)
             self.demand.zero_()
-            old = self.current
-            new = self.spare
             wp.launch(
                 kernels.build_verlet_list,
                 dim=total,
                 inputs=[
                     particles.position, particles.radius, particles.pid, self.cell_of,
                     self.cell_start, self.cell_count, self.cell_items, grid, Real(self.skin),
-                    owned, old["partner_pid"], self.old_count, old["shear"], old["rolling"],
-                    old["twisting"], old["contact_normal"],
+                    owned,
                 ],
-                outputs=[
-                    self.partner_row, new["partner_pid"], self.partner_count, new["shear"],
-                    new["rolling"], new["twisting"], new["contact_normal"], self.demand,
-                ],
+                outputs=[self.build_row, self.build_pid, new.count, self.demand],
                 device=self.device,
             )
             demand = self.comm.allreduce(int(self.demand.numpy()[0]), op=MPI.MAX)
@@ -177,35 +247,88 @@ class NeighborList:
             log.info("contact slots per particle %d -> %d", self.slots, new_slots)
             self.regrows += 1
             self.reserve(self.capacity, new_slots)
-        self.current, self.spare = new, old
+        # lay the rows out in ascending pid, the order the force kernel visits them
         order = np.argsort(particles.host("pid"), kind="stable").astype(np.int32)
+        count = new.count.numpy()[:total]
+        start = np.zeros(total, dtype=np.int32)
+        start[order] = row_offsets(count[order])
+        host = new.start.numpy()
+        host[:total] = start
+        write_back(new.start, host)
+        used = int(count.sum())
+        new.reserve_entries(used, keep=False)
+        new.used = used
+        wp.launch(
+            kernels.compact_pairs,
+            dim=total,
+            inputs=[self.build_row, self.build_pid, new.count, new.start, old.start, old.count,
+                    old.entries["partner_pid"], old.entries["shear"], old.entries["rolling"],
+                    old.entries["twisting"], old.entries["contact_normal"]],
+            outputs=[new.entries["partner_row"], new.entries["partner_pid"],
+                     new.entries["shear"], new.entries["rolling"], new.entries["twisting"],
+                     new.entries["contact_normal"]],
+            device=self.device,
+        )
+        self.current, self.spare = new, old
+        self.rows = total
         self.visit = wp.array(order, dtype=wp.int32, device=self.device)
         self.builds += 1
 
-    def history(self, name: str) -> wp.array:
-        """Current per-slot history array ``name`` of HISTORY_FIELDS."""
-        return self.current[name]
+    def history(self, name: str) -> np.ndarray:
+        """Host copy of the current field ``name`` of ENTRY_FIELDS padded per row:
+        [row, k] is row's k-th partner in pid order (zero past its count)."""
+        return self.host_rows(np.arange(self.rows), fields=(name,))[name]
 
-    def host_rows(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """Copies of the slot rows ``rows`` (count and history), for migration."""
-        out = {name: array.numpy()[rows].copy() for name, array in self.current.items()}
-        out["partner_count"] = self.partner_count.numpy()[rows].copy()
+    def host_rows(self, rows: np.ndarray, width: int | None = None,
+                  fields=tuple(HISTORY_FIELDS)) -> dict[str, np.ndarray]:
+        """Copies of the rows ``rows`` as padded [row, k] arrays of ``width`` (default: the
+        scratch width) columns, plus their ``partner_count``: the form migration, ghost
+        creation and checkpoints carry."""
+        rows = np.asarray(rows, dtype=np.int64)
+        store = self.current
+        count = store.count.numpy()[rows].copy()
+        start = store.start.numpy()[rows]
+        width = self.slots if width is None else width
+        at, column, entry = entry_index(start, count)
+        out = {}
+        for name in fields:
+            values = store.entries[name].numpy()
+            padded = np.zeros((len(rows), width) + values.shape[1:], dtype=values.dtype)
+            padded[at, column] = values[entry]
+            out[name] = padded
+        out["partner_count"] = count
         return out
 
     def set_host_rows(self, data: dict[str, np.ndarray], start: int = 0) -> None:
-        """Write slot rows (as from ``host_rows``) at rows [start, start + len)."""
-        count = len(data["partner_count"])
-        if count == 0:
+        """Give rows [start, start + len) the history of padded rows (as from ``host_rows``):
+        their entries are appended to the current store."""
+        count = np.asarray(data["partner_count"], dtype=np.int32)
+        rows = len(count)
+        if rows == 0:
             return
-        stop = start + count
         width = data["partner_pid"].shape[1]
-        if width > self.slots:
-            self.reserve(self.capacity, width)
-        for name, array in self.current.items():
+        if width > self.slots or start + rows > self.capacity:
+            self.reserve(max(self.capacity, start + rows), width)
+        store = self.current
+        at, column, _ = entry_index(np.zeros(rows), count)
+        base = store.used
+        added = len(at)
+        store.reserve_entries(base + added, keep=True)
+        for name in HISTORY_FIELDS:
+            host = store.entries[name].numpy()
+            host[base:base + added] = data[name][at, column]
+            write_back(store.entries[name], host)
+        for name, values in (("start", base + row_offsets(count)), ("count", count)):
+            array = getattr(store, name)
             host = array.numpy()
-            host[start:stop] = 0
-            host[start:stop, :width] = data[name]
+            host[start:start + rows] = values
             write_back(array, host)
-        host = self.partner_count.numpy()
-        host[start:stop] = data["partner_count"]
-        write_back(self.partner_count, host)
+        store.used = base + added
+
+    def arrays(self) -> list[wp.array]:
+        """Every Warp array held (for memory accounting)."""
+        out = self.current.arrays() + self.spare.arrays()
+        out += [self.build_row, self.build_pid, self.cell_of, self.cell_items, self.visit,
+                self.demand]
+        return out + [getattr(self, name) for name in ("cell_count", "cell_start", "cell_cursor")
+                      if hasattr(self, name)]
