@@ -42,19 +42,23 @@ def test_mpi_programs(ranks):
 
 
 def test_triax_is_bit_identical_on_1_to_4_ranks(tmp_path):
-    """Give identical results.h5 series and final state on 1, 2, 3 and 4 ranks."""
+    """Give identical results.h5 series and final state on 1, 2, 3 and 4 ranks, and on 2 ranks
+    with the gather form of the pair sum."""
     runs = {}
-    for ranks in (1, 2, 3, 4):
-        out = tmp_path / f"p{ranks}"
+    # the last run sums pair forces in the gather form (the GPU default) on 2 ranks
+    for key, ranks, pair_sum in ((1, 1, "auto"), (2, 2, "auto"), (3, 3, "auto"), (4, 4, "auto"),
+                                 ("gather", 2, "gather")):
+        out = tmp_path / f"p{key}"
         result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
-                        str(out), "--set", "test.axial_strain=0.03")
+                        str(out), "--set", "test.axial_strain=0.03", "--set",
+                        f"run.pair_sum={pair_sum}")
         assert result.returncode == 0, result.stderr[-3000:]
-        runs[ranks] = read_results(out / "results.h5")
+        runs[key] = read_results(out / "results.h5")
     series, final, _ = runs[1]
     assert len(series["step"]) > 100
-    for ranks in (2, 3, 4):
+    for ranks in (2, 3, 4, "gather"):
         other_series, other_final, attrs = runs[ranks]
-        assert attrs["ranks"] == ranks
+        assert attrs["ranks"] == (2 if ranks == "gather" else ranks)
         for name, values in series.items():
             assert np.array_equal(values, other_series[name]), f"{name} differs on {ranks} ranks"
         for name, values in final.items():

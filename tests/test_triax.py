@@ -11,6 +11,7 @@ from mpi4py import MPI
 from warpdem.apps.triax import SHEAR, Triaxial
 from warpdem.config import load_config
 from warpdem.io.results import CURVE_COLUMNS, read_results
+from warpdem.testing_restart import assert_same_results
 
 SUMMARY_KEYS = ["mode", "confining_pressure", "particles", "ranks", "steps", "wall_time_s",
                 "porosity_initial", "young_modulus", "young_modulus_50", "poisson_ratio",
@@ -82,6 +83,20 @@ def test_extension_runs_and_unloads_axially(tmp_path):
     assert series["deviator_stress"][shear].min() < -0.3e5
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["mode"] == "extension" and summary["peak_friction_angle_deg"] > 10
+
+
+def test_gather_sum_gives_the_scatter_bits(tmp_path):
+    """Sum pair forces per particle through per-pair results (the GPU form) and get the CPU
+    scatter's results bit for bit: the same additions in the same order (contact kernels)."""
+    runs = {}
+    for mode in ("scatter", "gather"):
+        runs[mode] = tmp_path / mode
+        result = run_cli("triax", "--preset", "tiny", "--output-dir", str(runs[mode]), "--set",
+                         "test.axial_strain=0.03", "--set", f"run.pair_sum={mode}")
+        assert result.returncode == 0, result.stderr
+    series, _, _ = read_results(runs["scatter"] / "results.h5")
+    assert (series["phase"] == SHEAR).sum() > 20
+    assert_same_results(runs["scatter"], runs["gather"])
 
 
 def peak_friction(**material):

@@ -76,6 +76,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--packing", help="'x y z r' text file to load instead of generating")
     bench.add_argument("--device", default="cpu")
     bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--pair-sum", default="auto", choices=["auto", "scatter", "gather"],
+                       help="how pair forces are summed (run.pair_sum)")
     bench.add_argument("--profile", action="store_true",
                        help="also print the per-stage breakdown as a table on stderr")
     bench.add_argument("--verbose", action="store_true")
@@ -328,7 +330,8 @@ def _bench(args, comm) -> int:
     _init_warp(args.device, args.verbose)
     from warpdem.apps.bench import run_bench
 
-    result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed)
+    result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed,
+                       args.pair_sum)
     if comm.rank == 0:
         print(json.dumps(result))
         if args.profile:

@@ -216,8 +216,15 @@ class RunConfig:
     """Verlet skin over the mean radius [-]."""
     progress_interval: int = 5000
     """Steps between progress lines [-]."""
+    pair_sum: str = "auto"
+    """How pair forces are summed per particle: 'scatter' (one pass, relies on the CPU's serial
+    launch order), 'gather' (per-pair results then one thread per particle: deterministic on
+    any device, same bits as the scatter on the CPU) or 'auto' (scatter on the CPU, gather on
+    a GPU)."""
 
     def __post_init__(self) -> None:
+        require(self.pair_sum in ("auto", "scatter", "gather"), "run.pair_sum", self.pair_sum,
+                "'auto', 'scatter' or 'gather'")
         ok = self.device == "cpu" or (self.device.startswith("cuda:")
                                       and self.device[5:].isdigit())
         require(ok, "run.device", self.device, "'cpu' or 'cuda:N'")

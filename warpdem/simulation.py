@@ -3,13 +3,14 @@
 One step (every rank, in lock-step):
 1. rebuild if flagged: migrate, rebuild ghosts, rebuild the Verlet list (history by pid);
 2. refresh ghosts (FORWARD fields);
-3. contact + wall kernel over owned rows -> force, torque, int64 wall sums;
+3. contact + wall kernel over the rows -> force, torque, int64 wall sums (one scatter kernel,
+   or a pair kernel and a per-particle gather, see warpdem.contact.kernels);
 4. leapfrog kernel over owned rows, then the 18 wall integers summed over ranks (exact);
 5. walls move (servo / strain rate) from this step's exact wall forces;
 6. the largest displacement since the build plus the radius growth decides a rebuild at the
    next step when it exceeds skin / 2.
-Steps 4 and 6 share one collective (an Allgather of 19 integers). A step launches two recorded
-kernels and reads two small status arrays; it allocates nothing.
+Steps 4 and 6 share one collective (an Allgather of 19 integers). A step launches two (gather:
+three) recorded kernels and reads two small status arrays; it allocates nothing.
 """
 
 import logging
@@ -20,7 +21,15 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
-from warpdem.contact.kernels import ContactParams, compute_contact_forces, measure_contacts
+from warpdem.contact.kernels import (
+    ContactParams,
+    compute_contact_forces,
+    compute_pair_forces,
+    gather_contacts,
+    gather_forces,
+    measure_contacts,
+    measure_pairs,
+)
 from warpdem.integrate.kernels import integrate_leapfrog, scale_radii
 from warpdem.neighbor.pairs import NeighborList
 from warpdem.parallel.domain import Domain
@@ -52,13 +61,19 @@ class Simulation:
         force_scale: typical wall force [N] setting the fixed-point resolution.
         device: Warp device.
         slots: initial contact slots per particle.
+        pair_sum: 'scatter', 'gather' or 'auto' (scatter on the CPU, gather elsewhere): how
+            pair forces are summed per particle (warpdem.contact.kernels; same bits on the CPU).
     """
 
     def __init__(self, comm: MPI.Comm, young: float, density: float, lower, upper, skin: float,
                  damping: float = 0.2, force_scale: float = 1.0, device: str = "cpu",
-                 slots: int = 8, servo: WallServo | None = None):
+                 slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto"):
         self.comm = comm
         self.device = device
+        if pair_sum not in ("auto", "scatter", "gather"):
+            raise ValueError(f"pair_sum must be 'auto', 'scatter' or 'gather', not {pair_sum!r}")
+        self.pair_gather = pair_sum == "gather" or (pair_sum == "auto" and
+                                               not wp.get_device(device).is_cpu)
         self.density = float(density)
         self.skin = float(skin)
         self.damping = float(damping)
@@ -68,6 +83,7 @@ class Simulation:
         self.walls.upper[:] = upper
         self.particles = Particles(16, device)
         self.neighbor = NeighborList(comm, 16, slots, skin, device)
+        self.neighbor.gather = self.pair_gather
         self.params = ContactParams()
         self.params.young = float(young)
         self.params.stiffness_ratio = 0.0
@@ -209,15 +225,32 @@ class Simulation:
         nl = self.neighbor
         history = nl.current.entries
         owned = p.owned_count
-        forces = wp.launch(
-            compute_contact_forces, dim=p.total_count,
-            inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                    nl.partner_row, nl.row_start, nl.partner_count, owned, self.params,
-                    Vec3(*self.walls.lower), Vec3(*self.walls.upper),
-                    Real(self.force_resolution), Real(self.stiffness_resolution)],
-            outputs=[history["shear"], history["rolling"], history["twisting"],
-                     history["contact_normal"], p.force, p.torque, self.wall_sum],
-            device=self.device, record_cmd=True)
+        walls = [Vec3(*self.walls.lower), Vec3(*self.walls.upper),
+                 Real(self.force_resolution), Real(self.stiffness_resolution)]
+        history_out = [history["shear"], history["rolling"], history["twisting"],
+                       history["contact_normal"]]
+        lists = [nl.partner_row, nl.row_start, nl.partner_count]
+        if self.pair_gather:
+            pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
+            forces = [
+                wp.launch(compute_pair_forces, dim=p.total_count,
+                          inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
+                                  self.params],
+                          outputs=history_out + pairs, device=self.device, record_cmd=True),
+                wp.launch(gather_forces, dim=owned,
+                          inputs=[p.position, p.radius, nl.row_start, nl.partner_count,
+                                  nl.incoming_start, nl.incoming_count, nl.incoming_entry,
+                                  *pairs, self.params, *walls],
+                          outputs=[p.force, p.torque, self.wall_sum], device=self.device,
+                          record_cmd=True),
+            ]
+        else:
+            forces = [wp.launch(
+                compute_contact_forces, dim=p.total_count,
+                inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius, *lists,
+                        owned, self.params, *walls],
+                outputs=history_out + [p.force, p.torque, self.wall_sum],
+                device=self.device, record_cmd=True)]
         integrate = wp.launch(
             integrate_leapfrog, dim=owned,
             inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(self.damping),
@@ -229,12 +262,15 @@ class Simulation:
 
     def _launch_forces(self) -> None:
         forces = self._record()["forces"]
-        forces.set_param_by_name("wall_lo", Vec3(*self.walls.lower))
-        forces.set_param_by_name("wall_hi", Vec3(*self.walls.upper))
+        # the last launch takes the walls (the scatter kernel or the gather pass)
+        forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
+        forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
         self.wall_sum.zero_()
-        self.particles.force.zero_()
-        self.particles.torque.zero_()
-        forces.launch()
+        if not self.pair_gather:
+            self.particles.force.zero_()
+            self.particles.torque.zero_()
+        for launch in forces:
+            launch.launch()
 
     def _set_wall_sums(self, sums: np.ndarray) -> None:
         self.wall_force = sums[0:6] * self.force_resolution
@@ -312,12 +348,23 @@ class Simulation:
         if self.domain.send_lists:
             # ghosts must be at the owned rows' time level (idempotent: the next step repeats it)
             self.domain.refresh_ghosts(p)
-        p.contact_force_sum.zero_()
-        p.contact_number.zero_()
-        wp.launch(measure_contacts, dim=p.total_count,
-                  inputs=[nl.visit, p.position, p.radius, nl.partner_row, nl.row_start,
-                          nl.partner_count, nl.current.entries["shear"], self.params.young],
-                  outputs=[p.contact_force_sum, p.contact_number], device=self.device)
+        lists = [nl.partner_row, nl.row_start, nl.partner_count]
+        shear = nl.current.entries["shear"]
+        outputs = [p.contact_force_sum, p.contact_number]
+        if self.pair_gather:
+            wp.launch(measure_pairs, dim=p.total_count,
+                      inputs=[p.position, p.radius, *lists, shear, self.params.young],
+                      outputs=[nl.pair_value], device=self.device)
+            wp.launch(gather_contacts, dim=p.owned_count,
+                      inputs=[nl.row_start, nl.partner_count, nl.incoming_start,
+                              nl.incoming_count, nl.incoming_entry, nl.pair_value],
+                      outputs=outputs, device=self.device)
+        else:
+            p.contact_force_sum.zero_()
+            p.contact_number.zero_()
+            wp.launch(measure_contacts, dim=p.total_count,
+                      inputs=[nl.visit, p.position, p.radius, *lists, shear, self.params.young],
+                      outputs=outputs, device=self.device)
         pid = self.owned("pid")
         f = self.owned("force")
         v = self.owned("velocity")

@@ -8,7 +8,7 @@ from warpdem.simulation import Simulation
 
 def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2,
           damping=0.0, comm=None, slots=16, velocities=None, angular_velocities=None,
-          lower=None, upper=None) -> Simulation:
+          lower=None, upper=None, pair_sum="auto") -> Simulation:
     """A Simulation of the given spheres in a box (far walls unless ``lower``/``upper``)."""
     radii = np.asarray(radii, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64)
@@ -16,7 +16,7 @@ def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2
     upper = np.full(3, box) if upper is None else np.asarray(upper, dtype=np.float64)
     sim = Simulation(comm or MPI.COMM_SELF, young, density, lower, upper,
                      skin=skin_ratio * float(radii.mean()), damping=damping, slots=slots,
-                     force_scale=young * float(radii.mean()) ** 2)
+                     force_scale=young * float(radii.mean()) ** 2, pair_sum=pair_sum)
     sim.load(np.arange(len(radii), dtype=np.int64), positions, radii,
              None if velocities is None else np.asarray(velocities, dtype=np.float64),
              None if angular_velocities is None else np.asarray(angular_velocities,

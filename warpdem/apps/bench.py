@@ -15,22 +15,23 @@ from warpdem.config import build_config
 from warpdem.types import DTYPE_NAME
 
 
-def bench_config(particles: int, packing: str | None, device: str, seed: int):
+def bench_config(particles: int, packing: str | None, device: str, seed: int,
+                 pair_sum: str = "auto"):
     return build_config({
         "sample": {"particles": particles, "seed": seed, "packing_file": packing or ""},
         "servo": {"stress_tolerance": 0.05, "unbalanced_limit": 0.05},
-        "run": {"device": device, "progress_interval": 10**9},
+        "run": {"device": device, "progress_interval": 10**9, "pair_sum": pair_sum},
         "output": {"plots": False},
         "test": {"strain_rate": 7.3},
     })
 
 
 def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, device: str,
-              seed: int = 1) -> dict:
+              seed: int = 1, pair_sum: str = "auto") -> dict:
     """Prepare a sample and time ``steps`` shear steps; returns the JSON record."""
     from warpdem.apps.triax import Triaxial
 
-    config = bench_config(particles, packing, device, seed)
+    config = bench_config(particles, packing, device, seed, pair_sum)
     test = Triaxial(config, comm)
     tick = time.perf_counter()
     test.prepare()
@@ -58,6 +59,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     force_seconds = comm.allgather(round(sim.timers["forces"], 4))
     return {
         "particles": n, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
+        "pair_sum": "gather" if sim.pair_gather else "scatter",
         "device": device,
         "particle_steps_per_second": n * steps / elapsed,
         "contacts_per_particle": d["coordination_number"],

@@ -112,7 +112,8 @@ class Triaxial:
                           c.servo.max_velocity)
         sim = Simulation(self.comm, c.material.young_modulus, c.material.density, lower, upper,
                          skin=c.run.skin_factor * float(np.mean(radii)), damping=c.run.damping,
-                         force_scale=sigma * area, device=c.run.device, servo=servo)
+                         force_scale=sigma * area, device=c.run.device, servo=servo,
+                         pair_sum=c.run.pair_sum)
         m = c.material
         sim.set_contact(m.stiffness_ratio, m.generation_friction_angle_deg)
         sim.load(np.arange(len(radii), dtype=np.int64), centres, radii)

@@ -163,7 +163,8 @@ def restore(test, data: dict) -> None:
     sim = Simulation(test.comm, c.material.young_modulus, c.material.density,
                      np.asarray(walls["lower"]), np.asarray(walls["upper"]),
                      skin=c.run.skin_factor * float(np.mean(part["radius"])),
-                     damping=c.run.damping, device=c.run.device, servo=servo)
+                     damping=c.run.damping, device=c.run.device, servo=servo,
+                     pair_sum=c.run.pair_sum)
     contact = state["contact"]
     sim.params.stiffness_ratio = contact["stiffness_ratio"]
     sim.params.tan_friction = contact["tan_friction"]

@@ -140,6 +140,16 @@ class NeighborList:
         self.regrows = 0
         self.rows = 0
         """Rows listed by the last build."""
+        self.gather = False
+        """Also index each row's incoming entries and keep per-entry results (gather form of
+        the force sum, see warpdem.contact.kernels)."""
+        self.incoming_start = wp.zeros(0, dtype=wp.int32, device=device)
+        self.incoming_count = wp.zeros(0, dtype=wp.int32, device=device)
+        self.incoming_entry = wp.zeros(0, dtype=wp.int32, device=device)
+        self.pair_force = wp.zeros(0, dtype=Vec3, device=device)
+        self.pair_torque_a = wp.zeros(0, dtype=Vec3, device=device)
+        self.pair_torque_b = wp.zeros(0, dtype=Vec3, device=device)
+        self.pair_value = wp.zeros(0, dtype=Real, device=device)
         self.current = ContactStore(device)
         self.spare = ContactStore(device)
         self.build_row = None
@@ -272,7 +282,29 @@ class NeighborList:
         self.current, self.spare = new, old
         self.rows = total
         self.visit = wp.array(order, dtype=wp.int32, device=self.device)
+        if self.gather:
+            self._index_incoming(total)
         self.builds += 1
+
+    def _index_incoming(self, total: int) -> None:
+        """Gather form: row j's incoming entries (the pairs that lower-pid rows list with j),
+        ascending in the listing row's pid, and room for per-entry results."""
+        used = self.current.used
+        partner = self.current.entries["partner_row"].numpy()[:used]
+        # entries lie in ascending pid of their row, so a stable sort keeps that order
+        entry = np.argsort(partner, kind="stable").astype(np.int32)
+        count = np.bincount(partner, minlength=total).astype(np.int32)
+        device = self.device
+        self.incoming_start = wp.array(row_offsets(count).astype(np.int32), dtype=wp.int32,
+                                       device=device)
+        self.incoming_count = wp.array(count, dtype=wp.int32, device=device)
+        self.incoming_entry = wp.array(entry, dtype=wp.int32, device=device)
+        if self.pair_force.shape[0] < used:
+            capacity = grow_capacity(used, self.pair_force.shape[0])
+            self.pair_force = wp.zeros(capacity, dtype=Vec3, device=device)
+            self.pair_torque_a = wp.zeros(capacity, dtype=Vec3, device=device)
+            self.pair_torque_b = wp.zeros(capacity, dtype=Vec3, device=device)
+            self.pair_value = wp.zeros(capacity, dtype=Real, device=device)
 
     def history(self, name: str) -> np.ndarray:
         """Host copy of the current field ``name`` of ENTRY_FIELDS padded per row:
@@ -330,5 +362,7 @@ class NeighborList:
         out = self.current.arrays() + self.spare.arrays()
         out += [self.build_row, self.build_pid, self.cell_of, self.cell_items, self.visit,
                 self.demand]
+        out += [self.incoming_start, self.incoming_count, self.incoming_entry, self.pair_force,
+                self.pair_torque_a, self.pair_torque_b, self.pair_value]
         return out + [getattr(self, name) for name in ("cell_count", "cell_start", "cell_cursor")
                       if hasattr(self, name)]
