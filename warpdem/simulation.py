@@ -9,8 +9,10 @@ One step (every rank, in lock-step):
 5. walls move (servo / strain rate) from this step's exact wall forces;
 6. the largest displacement since the build plus the radius growth decides a rebuild at the
    next step when it exceeds skin / 2.
-Steps 4 and 6 share one collective (an Allgather of 19 integers). A step launches two (gather:
-three) recorded kernels and reads two small status arrays; it allocates nothing.
+Steps 4 and 6 share one collective (an Allgather of 19 integers), started after the integration
+and completed after the next step's ghost refresh (one wait per step for the other ranks). A
+step launches two (gather: three) recorded kernels and reads two small status arrays; it
+allocates nothing.
 """
 
 import logging
@@ -98,6 +100,8 @@ class Simulation:
         self.status = wp.zeros(2, dtype=Real, device=device)
         self._step_buffer = np.zeros(19, dtype=np.int64)
         self._step_gather = np.zeros((comm.size, 19), dtype=np.int64)
+        self._pending = False
+        self._request = None
         self.wall_force = np.zeros(6)
         self.wall_stiffness = np.zeros(6)
         self.wall_contacts = np.zeros(6, dtype=np.int64)
@@ -212,9 +216,16 @@ class Simulation:
         self.radius_growth += (self.r_max + self.radius_growth) * (factor - 1.0)
 
     def step(self, count: int = 1) -> None:
-        """Advance ``count`` steps (collective)."""
+        """Advance ``count`` steps (collective).
+
+        The collective that ends a step (wall sums, largest displacement) is started after the
+        integration and completed after the next step's ghost refresh, so on several ranks a
+        step waits for its neighbours once instead of twice; the operations and their order
+        are unchanged. The last step of the call is completed before returning.
+        """
         for _ in range(count):
             self._step()
+        self._finish_step()
 
     def _record(self) -> dict:
         """Recorded launches of the step kernels (argument packing done once, WARP_CPU_NOTES);
@@ -289,33 +300,30 @@ class Simulation:
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
-    def _reduce_step(self, moved: float) -> float:
-        """One collective per step: exact wall sums (int64 SUM) and the largest displacement
+    def _start_reduce(self, moved: float) -> None:
+        """Start the step's collective: exact wall sums (int64 SUM) and the largest displacement
         (MAX; non-negative doubles order like their int64 bit patterns)."""
         local = self._step_buffer
         local[:18] = self.wall_sum.numpy()
         local[18:] = np.array([moved], dtype=np.float64).view(np.int64)
-        if self.comm.size == 1:
-            gathered = local[None, :]
-        else:
-            gathered = self._step_gather
-            self.comm.Allgather(local, gathered)
-        self._set_wall_sums(gathered[:, :18].sum(axis=0))
-        return float(gathered[:, 18].max().view(np.float64))
+        if self.comm.size > 1:
+            self._request = self.comm.Iallgather(local, self._step_gather)
+        self._pending = True
 
-    def _step(self) -> None:
-        timers = self.timers
-        if self.needs_rebuild:
-            self.rebuild()
+    def _finish_step(self) -> None:
+        """Complete the pending step: wall sums, wall motion, clock, rebuild decision."""
+        if not self._pending:
+            return
         tick = time.perf_counter()
-        if self.domain.send_lists:
-            self.domain.refresh_ghosts(self.particles)
-        t1 = time.perf_counter()
-        self._launch_forces()
-        t2 = time.perf_counter()
-        local = self.integrate()
-        t3 = time.perf_counter()
-        moved = self._reduce_step(local)
+        if self._request is not None:
+            self._request.Wait()
+            self._request = None
+            gathered = self._step_gather
+        else:
+            gathered = self._step_buffer[None, :]
+        self._pending = False
+        self._set_wall_sums(gathered[:, :18].sum(axis=0))
+        moved = float(gathered[:, 18].max().view(np.float64))
         self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
@@ -323,11 +331,30 @@ class Simulation:
             raise UnstableError(f"non-finite position or velocity at step {self.step_count}")
         if moved + self.radius_growth > 0.5 * self.skin:
             self.needs_rebuild = True
-        t4 = time.perf_counter()
+        self.timers["walls"] += time.perf_counter() - tick
+
+    def _step(self) -> None:
+        timers = self.timers
+        if self.needs_rebuild and not self._pending:
+            self.rebuild()
+        tick = time.perf_counter()
+        if self.domain.send_lists:
+            # ghosts of the rows integrated last step; overlaps the pending collective
+            self.domain.refresh_ghosts(self.particles)
+        t1 = time.perf_counter()
         timers["halo"] += t1 - tick
+        self._finish_step()
+        if self.needs_rebuild:
+            self.rebuild()
+        t1 = time.perf_counter()
+        self._launch_forces()
+        t2 = time.perf_counter()
+        local = self.integrate()
+        t3 = time.perf_counter()
+        self._start_reduce(local)
         timers["forces"] += t2 - t1
         timers["integrate"] += t3 - t2
-        timers["walls"] += t4 - t3
+        timers["walls"] += time.perf_counter() - t3
 
     # ---- diagnostics (collective) ----------------------------------------------------------
 

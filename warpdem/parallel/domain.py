@@ -55,7 +55,8 @@ class Domain:
         self.cart = comm.Create_cart(self.dims, periods=[False] * 3, reorder=False)
         self.coords = self.cart.Get_coords(comm.rank)
         self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
-        self.send_lists: list[tuple[int, np.ndarray, int, np.ndarray]] = []
+        self.send_lists: list[tuple[int, int, np.ndarray, int, np.ndarray]] = []
+        """Per axis and direction: (axis, destination, rows sent, source, rows received)."""
         self._refresh_plan = None
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
@@ -199,13 +200,15 @@ class Domain:
                         particles.set_rows(name, got[name], start)
                     neighbor.set_host_rows(got["slots"], start)
                     particles.ghost_count += count
-                self.send_lists.append((dest, rows, source, np.arange(start, start + count)))
+                self.send_lists.append((axis, dest, rows, source,
+                                        np.arange(start, start + count)))
 
     def _record_refresh(self, particles: Particles) -> list:
-        """Per send list: recorded pack/unpack launches and their buffers (made once per build)."""
+        """Per axis, per direction: recorded pack/unpack launches, their buffers and host views
+        (made once per build)."""
         device = particles.device
-        plan = []
-        for dest, rows, source, recv_rows in self.send_lists:
+        plan: dict[int, list] = {}
+        for axis, dest, rows, source, recv_rows in self.send_lists:
             send = wp.zeros((len(rows), 9), dtype=Real, device=device)
             recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
             index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32, device=device)
@@ -218,21 +221,32 @@ class Domain:
                                outputs=[particles.position, particles.velocity,
                                         particles.angular_velocity],
                                device=device, record_cmd=True)
-            plan.append((dest, source, pack if len(rows) else None, send, index,
-                         unpack if len(recv_rows) else None, recv))
-        return plan
+            # rows of one entry travel one way (down, then up, per axis): tag = that way
+            tag = len(plan.get(axis, []))
+            plan.setdefault(axis, []).append(
+                (dest, source, tag, pack if len(rows) and dest >= 0 else None, send, index,
+                 unpack if len(recv_rows) else None, recv, send.numpy(), recv.numpy()))
+        return list(plan.values())
 
     def refresh_ghosts(self, particles: Particles) -> None:
-        """Copy the FORWARD fields of every ghost from its owner (same order as the build):
-        per send list a pack kernel, one Sendrecv of 9 floats per row, an unpack kernel."""
+        """Copy the FORWARD fields of every ghost from its owner (same order as the build): per
+        axis, pack kernels, both directions' messages (9 floats per row) in flight together,
+        then unpack kernels; the next axis forwards what this one received."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
-        for dest, source, pack, send, _, unpack, recv in self._refresh_plan:
-            if pack is not None:
-                pack.launch()
-            host = recv.numpy()
-            self.cart.Sendrecv(send.numpy(), dest=dest if dest >= 0 else MPI.PROC_NULL,
-                               recvbuf=host, source=source if source >= 0 else MPI.PROC_NULL)
-            if unpack is not None:
-                write_back(recv, host)
-                unpack.launch()
+        for entries in self._refresh_plan:
+            requests = []
+            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
+                if source >= 0:
+                    requests.append(self.cart.Irecv(recv_host, source=source, tag=tag))
+            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
+                if pack is not None:
+                    pack.launch()
+                if dest >= 0:
+                    host = send_host if send.device.is_cpu else send.numpy()
+                    requests.append(self.cart.Isend(host, dest=dest, tag=tag))
+            MPI.Request.Waitall(requests)
+            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
+                if unpack is not None:
+                    write_back(recv, recv_host)
+                    unpack.launch()
