@@ -1,16 +1,21 @@
 """Chende sand validation report: every table and figure of docs/validation.md from real runs.
 
-    mpirun -n 2 python scripts/validation_report.py --preset quick --output-dir runs/validation \
+    mpirun -n 2 python scripts/validation_report.py --output-dir runs/validation \
         --report docs/validation.md
 
-Runs, in-process on all ranks (prepared samples reused where the settings allow, as `sweep`):
-- the paper's parametric studies (Figures 6, 7, 9, 11) over Y/sigma_r, alpha, phi and alpha_r;
-- triaxial compression and extension at 100, 300 and 500 kPa with the Table 1 parameters, and
-  the Mohr-Coulomb envelope of the compression peaks (Figure 14);
-- a calibration of phi and alpha_r against the experimental phi_m and psi at 100 kPa
-  (the experiment gives no E or nu, so alpha and Y keep their Table 1 values);
+Runs, in-process on all ranks (prepared samples reused where the settings allow, as `sweep`),
+each stage at its own resolution (STAGES; a finished test is skipped on a rerun):
+- studies: the paper's parametric studies (Figures 6, 7, 9, 11) over Y/sigma_r, alpha, phi and
+  alpha_r, at reduced resolution (preset quick: 2,000 particles, I = 1e-3);
+- calibration: phi and alpha_r against the experimental phi_m and psi at 100 kPa (the
+  experiment gives no E or nu, so alpha and Y keep their Table 1 values and E, nu are not
+  targeted), 10,000 particles at I = 1e-3;
+- table1: triaxial compression and extension at 100, 300 and 500 kPa with the calibrated phi
+  and alpha_r at the paper's conditions (10,000 particles, 7.3 /s, I = 1e-4, to 20 %), and the
+  Mohr-Coulomb envelope of the compression peaks (Figure 14);
 then writes the tables and figures (``--report`` markdown, figures beside it in a folder).
-``--preset tiny`` runs a reduced set of the same code path in about a minute (used in CI).
+``--preset tiny`` runs every stage at the tiny preset in about a minute (used in CI);
+``--report-only`` writes the report from the tests finished so far (missing ones: n/a).
 """
 
 import argparse
@@ -37,9 +42,25 @@ def studies(small: bool) -> dict:
     return {name: (key, values, fixed) for name, (key, values) in out.items()}
 
 
+STAGES = {
+    "studies": ("quick", []),
+    "calibration": ("paper", ["test.strain_rate=73.0"]),
+    "table1": ("paper", []),
+}
+"""Per stage: (preset, settings) giving its resolution."""
+
+MISSING = {"young_modulus": None, "young_modulus_over_y": None, "poisson_ratio": None,
+           "chang_poisson_ratio": None, "peak_friction_angle_deg": None,
+           "dilatancy_angle_deg": None, "porosity_initial": None, "peak_deviator_stress": None}
+"""Values of a test not run yet (``--report-only``)."""
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default="quick")
+    parser.add_argument("--preset", help="one preset for every stage instead of STAGES "
+                        "(tiny: the CI check)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing; report the tests finished so far")
     parser.add_argument("--output-dir", default="runs/validation")
     parser.add_argument("--report", help="markdown file to write (figures go beside it)")
     parser.add_argument("--set", action="append", default=[])
@@ -57,54 +78,80 @@ def main(argv: list[str]) -> int:
     comm = MPI.COMM_WORLD
     _setup_logging(comm.rank, comm.size, False)
     small = args.preset == "tiny"
+    stages = {name: (args.preset, []) for name in STAGES} if args.preset else STAGES
     out = Path(args.output_dir)
     runner = sweep.TestRunner(comm)
     base_sets = list(args.set)
-    results: dict = {"preset": args.preset, "ranks": comm.size, "studies": {}}
+    results: dict = {"preset": args.preset, "stages": stages, "ranks": comm.size,
+                     "studies": {}}
 
-    def run(name: str, sets: list[str]) -> dict:
-        config = load_config(None, args.preset, base_sets + sets)
+    def stage_sets(stage: str) -> tuple[str, list[str]]:
+        preset, sets = stages[stage]
+        return preset, sets + base_sets
+
+    def run(stage: str, name: str, sets: list[str]) -> dict:
+        preset, stage_set = stage_sets(stage)
+        config = load_config(None, preset, stage_set + sets)
         directory = out / name
         summary_path = directory / "summary.json"
         if summary_path.is_file():
             return json.loads(summary_path.read_text())
+        if args.report_only:
+            return dict(MISSING)
         return runner.run(config, directory)
 
-    for study, (key, values, fixed) in studies(small).items():
-        rows = []
-        for value in values:
-            sets = [f"{k}={v!r}" for k, v in fixed.items() if k != key] + [f"{key}={value!r}"]
-            name = f"{study}/{key}={value}"
-            rows.append({"name": name, key: value, **run(name, sets)})
-        results["studies"][study] = {"key": key, "rows": rows}
+    reference = json.loads(REFERENCE.read_text()) if REFERENCE.is_file() else None
+    # E and nu are not targeted (infinite tolerance): the experiment gives neither
+    targets = {"young_modulus": 0.0, "poisson_ratio": 0.0,
+               "peak_friction_angle_deg": 36.2, "dilatancy_angle_deg": 12.8}
+    tolerances = {"young_modulus": math.inf, "poisson_ratio": math.inf,
+                  "peak_friction_angle_deg": 1.0, "dilatancy_angle_deg": 1.0}
+    preset, sets = stage_sets("calibration")
+    start = load_config(None, preset, sets)
+    calibration_dir = out / "calibration"
+    saved = calibration_dir / "result.json"
+    if args.report_only:
+        results["calibration"] = json.loads(saved.read_text())
+    else:
+        cal = calibrate.calibrate(config_to_dict(start), targets, tolerances, 4 if small else 14,
+                                  calibration_dir, runner)
+        m = cal["config"].material
+        results["calibration"] = {"targets": targets, "converged": cal["converged"],
+                                  "tests": len(cal["history"]), "history": cal["history"],
+                                  "friction_angle_deg": m.friction_angle_deg,
+                                  "rolling_stiffness": m.rolling_stiffness}
+        if comm.rank == 0:
+            saved.write_text(json.dumps(results["calibration"], indent=1, default=float))
+            calibrate.write_history(calibration_dir / "calibration.csv", cal["history"])
+    cal = results["calibration"]
+    calibrated = [f"material.friction_angle_deg={cal['friction_angle_deg']!r}",
+                  f"material.rolling_stiffness={cal['rolling_stiffness']!r}"]
     pressures = [100e3, 300e3] if small else [100e3, 300e3, 500e3]
     for mode in ("compression", "extension"):
         rows = []
         for p in pressures:
             name = f"table1_{mode}/test.confining_pressure={p}"
             rows.append({"name": name, "test.confining_pressure": p,
-                         **run(name, [f"test.confining_pressure={p!r}", f"test.mode={mode!r}"])})
+                         **run("table1", name, calibrated + [f"test.confining_pressure={p!r}",
+                                                             f"test.mode={mode!r}"])})
         results["studies"][f"table1_{mode}"] = {"key": "test.confining_pressure", "rows": rows}
-    reference = json.loads(REFERENCE.read_text()) if REFERENCE.is_file() else None
-    start = load_config(None, args.preset, base_sets)
-    table1 = results["studies"]["table1_compression"]["rows"][0]
-    targets = {"young_modulus": table1["young_modulus"], "poisson_ratio": table1["poisson_ratio"],
-               "peak_friction_angle_deg": 36.2, "dilatancy_angle_deg": 12.8}
-    tolerances = {"young_modulus": 0.05 * targets["young_modulus"], "poisson_ratio": 0.02,
-                  "peak_friction_angle_deg": 1.0, "dilatancy_angle_deg": 1.0}
-    cal = calibrate.calibrate(config_to_dict(start), targets, tolerances, 4 if small else 24,
-                              out / "calibration", runner)
-    m = cal["config"].material
-    results["calibration"] = {"targets": targets, "converged": cal["converged"],
-                              "tests": len(cal["history"]), "history": cal["history"],
-                              "friction_angle_deg": m.friction_angle_deg,
-                              "rolling_stiffness": m.rolling_stiffness}
+    # the studies last: the table1 tests depend on the calibration and cost the most
+    for study, (key, values, fixed) in studies(small).items():
+        rows = []
+        for value in values:
+            sets = [f"{k}={v!r}" for k, v in fixed.items() if k != key] + [f"{key}={value!r}"]
+            name = f"{study}/{key}={value}"
+            rows.append({"name": name, key: value, **run("studies", name, sets)})
+        results["studies"][study] = {"key": key, "rows": rows}
     if comm.rank == 0:
         (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
-        calibrate.write_history(out / "calibration" / "calibration.csv", cal["history"])
         if args.report:
             write_report(Path(args.report), out, results, reference, start)
     return 0
+
+
+def _mega(value):
+    return None if value is None else value / 1e6
 
 
 def _fmt(value, digits=3):
@@ -119,27 +166,35 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
 
     figures = path.parent / (path.stem + "_figures")
     figures.mkdir(parents=True, exist_ok=True)
-    c = start
-    inertial = c.test.strain_rate * math.sqrt(c.material.density * c.sample.radius_mean**2 / 1e5)
+    from warpdem.config import load_config
+
+    preset_flag = f" --preset {results['preset']}" if results["preset"] else ""
     lines = ["# Chende sand validation", "",
-             f"Generated by `mpirun -n {results['ranks']} python scripts/validation_report.py "
-             f"--preset {results['preset']} --report {path}` (all runs of this page; rerun it to "
-             "regenerate every table and figure).", "",
-             f"Resolution: preset `{results['preset']}`: {c.sample.particles} particles, strain "
-             f"rate {c.test.strain_rate:g} /s (inertial number about {inertial:.1e}"
-             f" at 100 kPa), to {100 * c.test.axial_strain:g} % axial strain. This is a reduced "
-             "resolution: the paper used 10,000 particles and I <= 1e-4 (one such run, at 100 kPa, "
-             "is in docs/triaxial.md).", ""]
+             f"Generated by `mpirun -n {results['ranks']} python scripts/validation_report.py"
+             f"{preset_flag} --report {path}` (all runs of this page; rerun it to regenerate "
+             "every table and figure; finished tests are reused).", "",
+             "Resolution of each stage (the paper: 10,000 particles, I <= 1e-4):", "",
+             "| stage | preset and settings | particles | strain rate | inertial number at "
+             "100 kPa | axial strain |", "|---|---|---|---|---|---|"]
+    for stage, (preset, sets) in results["stages"].items():
+        c = load_config(None, preset, list(sets))
+        inertial = c.test.strain_rate * math.sqrt(c.material.density * c.sample.radius_mean**2
+                                                  / 1e5)
+        lines.append(f"| {stage} | `{preset}` {' '.join(sets)} | {c.sample.particles} | "
+                     f"{c.test.strain_rate:g} /s | {inertial:.1e} | "
+                     f"{100 * c.test.axial_strain:g} % |")
+    lines.append("")
     for study, data in results["studies"].items():
         key, rows = data["key"], data["rows"]
         sub = out / study
+        done = [r for r in rows if r["peak_friction_angle_deg"] is not None]
         plots = sweep.write_sweep_plots(sub, [{**r, "name": r["name"].split("/", 1)[1]}
-                                              for r in rows], [key])
+                                              for r in done], [key]) if done else []
         lines += [f"## {study.replace('_', ' ')}", "",
                   f"| {key} | E [MPa] | E/Y | nu | Chang nu | phi_m [deg] | psi [deg] | "
                   "porosity |", "|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            lines.append(f"| {r[key]:g} | {_fmt(r['young_modulus'] / 1e6)} | "
+            lines.append(f"| {r[key]:g} | {_fmt(_mega(r['young_modulus']))} | "
                          f"{_fmt(r['young_modulus_over_y'])} | {_fmt(r['poisson_ratio'])} | "
                          f"{_fmt(r['chang_poisson_ratio'])} | "
                          f"{_fmt(r['peak_friction_angle_deg'])} | {_fmt(r['dilatancy_angle_deg'])}"
@@ -167,8 +222,9 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
                          f"{_fmt(tc[p]['dilatancy_angle_deg'])} | "
                          f"{dem.get('dilatancy_angle_deg', 'n/a')} | "
                          f"{exp.get('dilatancy_angle_deg', 'n/a')} |")
-        if len(tc) >= 2:
-            phi, _, _ = sweep.mohr_envelope(list(tc.values()))
+        if sum(r["peak_deviator_stress"] is not None for r in tc.values()) >= 2:
+            phi, _, _ = sweep.mohr_envelope([r for r in tc.values()
+                                               if r["peak_deviator_stress"] is not None])
             mc = reference["triaxial_compression"]["mohr_coulomb_mean_friction_angle_deg"]
             lines += ["", f"Mohr-Coulomb envelope of the compression peaks: {phi:.1f} deg "
                       f"(paper DEM {mc['paper_dem']}, experiment {mc['experiment']})."]
@@ -176,12 +232,13 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
     cal = results["calibration"]
     lines += ["## Calibration against the experiment at 100 kPa", "",
               f"Targets: phi_m {cal['targets']['peak_friction_angle_deg']} deg and psi "
-              f"{cal['targets']['dilatancy_angle_deg']} deg (experiment); E and nu held at the "
-              "Table 1 run's values (the experiment gives none).",
+              f"{cal['targets']['dilatancy_angle_deg']} deg (experiment), each within 1 deg; "
+              "alpha and Y keep their Table 1 values and E, nu are not targeted (the experiment "
+              "gives neither).",
               f"Result after {cal['tests']} tests: "
               f"{'converged' if cal['converged'] else 'not converged'}, phi = "
               f"{cal['friction_angle_deg']:.3g} deg, alpha_r = {cal['rolling_stiffness']:.3g} "
-              "(Table 1: 22 deg, 0.6).", "",
+              "(Table 1: 22 deg, 0.6); the table1 tests use these two values.", "",
               "| test | alpha | Y [MPa] | phi [deg] | alpha_r | E [MPa] | nu | phi_m | psi |",
               "|---|---|---|---|---|---|---|---|---|"]
     for h in cal["history"]:

@@ -99,6 +99,30 @@ def test_gather_sum_gives_the_scatter_bits(tmp_path):
     assert_same_results(runs["scatter"], runs["gather"])
 
 
+def test_densification_lowers_friction_until_the_target_porosity(tmp_path):
+    """With prepare.target_porosity the consolidation lowers the friction (YADE's
+    triax-tutorial procedure) until the porosity is at most the target, then shears with the
+    material friction; the tiny sample's own porosity is about 0.46."""
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(tmp_path), "--set",
+                     "prepare.target_porosity=0.45", "--set", "test.axial_strain=0.01")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["porosity_initial"] <= 0.45
+    line = [x for x in result.stderr.splitlines() if "<= 0.4500 with friction" in x]
+    assert line, result.stderr[-2000:]
+    friction = float(line[0].split("with friction")[1].split()[0])
+    assert friction < 20.0  # started at material.generation_friction_angle_deg
+
+
+def test_densification_to_an_impossible_porosity_stops_with_a_clear_error(tmp_path):
+    """Stop once the friction is negligible and the sample has settled above the target."""
+    result = run_cli("triax", "--preset", "tiny", "--output-dir", str(tmp_path), "--set",
+                     "prepare.target_porosity=0.2")
+    assert result.returncode == 3
+    assert "preparation failed" in result.stderr and "cannot be that dense" in result.stderr
+    assert (tmp_path / "results.h5").is_file()
+
+
 def peak_friction(**material):
     sets = [f"material.{k}={v}" for k, v in material.items()]
     config = load_config(preset="tiny", assignments=sets + ["test.axial_strain=0.04"])

@@ -24,3 +24,11 @@ def test_validation_report_runs_on_tiny(tmp_path):
     assert len(figures) >= 8
     results = json.loads((tmp_path / "runs" / "results.json").read_text())
     assert results["calibration"]["tests"] >= 1
+    # --report-only rebuilds the same page from the finished tests without running any
+    again = tmp_path / "rebuilt.md"
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "validation_report.py"), "--preset", "tiny",
+         "--set", "test.axial_strain=0.03", "--output-dir", str(tmp_path / "runs"),
+         "--report", str(again), "--report-only"], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert again.read_text().replace("rebuilt", "validation") == text

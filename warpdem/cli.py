@@ -177,7 +177,7 @@ def _triax(args, comm) -> int:
         out = Path(args.output_dir)
     _check_packing(config)
     _init_warp(config.run.device, args.verbose)
-    from warpdem.apps.triax import Triaxial, print_table
+    from warpdem.apps.triax import PhaseBudgetError, Triaxial, print_table
     from warpdem.io import results
     from warpdem.io.checkpoint import Checkpointer, restore
     from warpdem.simulation import UnstableError
@@ -206,10 +206,12 @@ def _triax(args, comm) -> int:
                                         config_text, attrs)
         summary = test.run(resume=checkpoint is not None)
         test.checkpoints.write(test)
-    except UnstableError as error:
+    except (UnstableError, PhaseBudgetError) as error:
+        # raised on every rank together (global criteria)
         if comm.rank == 0:
             rows = len(test.recorder.rows.get("step", []))
-            print(f"warpdem: error: unstable run: {error}; keeping the {rows} recorded rows",
+            what = "unstable run" if isinstance(error, UnstableError) else "preparation failed"
+            print(f"warpdem: error: {what}: {error}; keeping the {rows} recorded rows",
                   file=sys.stderr)
         code = EXIT_UNSTABLE
     results.write_outputs(test, out, summary, attrs)

@@ -128,6 +128,11 @@ class PrepareConfig:
     """Mean stress that ends expansion [Pa]; 0 = test.confining_pressure."""
     expand_porosity: float = 0.40
     """Porosity that ends expansion when expand_target = 'porosity' [-]."""
+    target_porosity: float = 0.0
+    """Densification during consolidation (YADE's triax-tutorial procedure): while the porosity
+    is above this value, the sphere friction, starting at the generation friction, is lowered
+    by 1 % every check_interval steps (about 5 % per 500 steps), with the walls servo-held at
+    sigma_r; 0 = off (the porosity is what expansion and consolidation give) [-]."""
     max_multiplier: float = 1.001
     """Largest radius multiplier per step, m_max, far from the goal [-]."""
     final_max_multiplier: float = 1.00001
@@ -144,6 +149,8 @@ class PrepareConfig:
                 self.expand_stress, ">= 0 [Pa]")
         require(_finite(self.expand_porosity) and 0 < self.expand_porosity < 1,
                 "prepare.expand_porosity", self.expand_porosity, "in (0, 1)")
+        require(_finite(self.target_porosity) and 0 <= self.target_porosity < 1,
+                "prepare.target_porosity", self.target_porosity, "in [0, 1) (0 = off)")
         require(_finite(self.max_multiplier) and 1 < self.max_multiplier <= 1.1,
                 "prepare.max_multiplier", self.max_multiplier, "in (1, 1.1]")
         require(_finite(self.final_max_multiplier)

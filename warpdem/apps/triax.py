@@ -7,8 +7,11 @@ Phases, each with its stop criterion (logged when it ends):
                the final value when the goal is first reached; ends when |sigma_mean - goal| <=
                tol goal and the unbalanced force < limit (target 'stress'), or when the porosity
                reaches the goal (target 'porosity');
-2 consolidate  all six walls servo-controlled to sigma_r; ends when every face is within tol of
-               sigma_r and the unbalanced force < limit; then friction -> phi, rolling on;
+2 consolidate  all six walls servo-controlled to sigma_r; with prepare.target_porosity > 0 the
+               friction is lowered 1 % per check while the porosity is above it (YADE's
+               triax-tutorial densification); ends when every face is within tol of sigma_r,
+               the unbalanced force < limit and the porosity reached (if set); then
+               friction -> phi, rolling on;
 3 shear        axial walls at constant true strain rate (in for compression, out for extension),
                lateral walls servo-held at sigma_r; ends at the target |axial strain|.
 The same code runs on any communicator: all decisions use exact or pid-ordered global sums.
@@ -32,6 +35,9 @@ from warpdem.walls.servo import WallServo
 log = logging.getLogger(__name__)
 
 GENERATE, EXPAND, CONSOLIDATE, SHEAR, FINISHED = range(5)
+
+MIN_DENSIFY_FRICTION_DEG = 0.01
+"""Densification gives up once the friction is below this and the sample has settled."""
 
 
 class PhaseBudgetError(RuntimeError):
@@ -264,24 +270,40 @@ class Triaxial:
         c = self.config
         sim = self.sim
         sigma_r = c.test.confining_pressure
+        target = c.prepare.target_porosity
+        m = c.material
         if not resume:
             self.phase = CONSOLIDATE
             sim.walls.set_stress((0, 1, 2), sigma_r)
-            self.loop = {"start": sim.step_count}
+            self.loop = {"start": sim.step_count, "friction": m.generation_friction_angle_deg}
+        loop = self.loop
         check = c.prepare.check_interval
         while True:
             self._phase_budget("consolidate")
             sim.step(check)
             d = self.record()
             error = float(np.max(np.abs(self.stresses() - sigma_r))) / sigma_r
-            if (sim.step_count - self.loop["start"]) % c.run.progress_interval < check:
-                self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}")
+            dense = target == 0.0 or d["porosity"] <= target
+            if (sim.step_count - loop["start"]) % c.run.progress_interval < check:
+                self._progress("consolidate", f"err {error:.3g} unb {d['unbalanced_force']:.3g}"
+                               f" n {d['porosity']:.4f} phi {loop['friction']:.3g}")
             settled = d["unbalanced_force"] < c.servo.unbalanced_limit
-            if error <= c.servo.stress_tolerance and settled:
+            if error <= c.servo.stress_tolerance and settled and dense:
                 break
+            if not dense:
+                if loop["friction"] < MIN_DENSIFY_FRICTION_DEG and settled and \
+                        error <= c.servo.stress_tolerance:
+                    raise PhaseBudgetError(
+                        f"consolidate: porosity {d['porosity']:.4f} stays above "
+                        f"prepare.target_porosity = {target} with the friction lowered to "
+                        f"{loop['friction']:.2g} deg: this sample cannot be that dense")
+                loop["friction"] *= 0.99
+                sim.set_contact(m.stiffness_ratio, loop["friction"])
             self.after_record()
         self.frame(force=True)
-        m = c.material
+        if target:
+            log.info("consolidate: porosity %.4f <= %.4f with friction %.3g deg", d["porosity"],
+                     target, loop["friction"])
         sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
                         m.rolling_plastic_coefficient, m.twisting_stiffness)
         self.info["porosity_initial"] = d["porosity"]
