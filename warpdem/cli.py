@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from warpdem import __version__
-from warpdem.config import ConfigError
+from warpdem.config import PAIR_SUM_MODES, ConfigError
 
 log = logging.getLogger("warpdem")
 
@@ -76,7 +76,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--packing", help="'x y z r' text file to load instead of generating")
     bench.add_argument("--device", default="cpu")
     bench.add_argument("--seed", type=int, default=1)
-    bench.add_argument("--pair-sum", default="auto", choices=["auto", "scatter", "gather"],
+    bench.add_argument("--pair-sum", default="auto", choices=PAIR_SUM_MODES,
                        help="how pair forces are summed (run.pair_sum)")
     bench.add_argument("--profile", action="store_true",
                        help="also print the per-stage breakdown as a table on stderr")

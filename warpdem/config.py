@@ -18,6 +18,10 @@ class ConfigError(ValueError):
     """Invalid configuration; the message is one line naming the key, the value and the rule."""
 
 
+PAIR_SUM_MODES = ("auto", "scatter", "gather")
+"""Values of run.pair_sum (see RunConfig.pair_sum)."""
+
+
 def require(ok: bool, key: str, value: Any, rule: str) -> None:
     """Raise ConfigError ``key = value: must be rule`` unless ``ok``."""
     if not ok:
@@ -230,7 +234,7 @@ class RunConfig:
     a GPU)."""
 
     def __post_init__(self) -> None:
-        require(self.pair_sum in ("auto", "scatter", "gather"), "run.pair_sum", self.pair_sum,
+        require(self.pair_sum in PAIR_SUM_MODES, "run.pair_sum", self.pair_sum,
                 "'auto', 'scatter' or 'gather'")
         ok = self.device == "cpu" or (self.device.startswith("cuda:")
                                       and self.device[5:].isdigit())

@@ -23,6 +23,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
+from warpdem.config import PAIR_SUM_MODES
 from warpdem.contact.kernels import (
     ContactParams,
     compute_contact_forces,
@@ -72,8 +73,8 @@ class Simulation:
                  slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto"):
         self.comm = comm
         self.device = device
-        if pair_sum not in ("auto", "scatter", "gather"):
-            raise ValueError(f"pair_sum must be 'auto', 'scatter' or 'gather', not {pair_sum!r}")
+        if pair_sum not in PAIR_SUM_MODES:
+            raise ValueError(f"pair_sum must be one of {PAIR_SUM_MODES}, not {pair_sum!r}")
         self.pair_gather = pair_sum == "gather" or (pair_sum == "auto" and
                                                not wp.get_device(device).is_cpu)
         self.density = float(density)
@@ -336,6 +337,8 @@ class Simulation:
     def _step(self) -> None:
         timers = self.timers
         if self.needs_rebuild and not self._pending:
+            # flagged before this call (a new particle set, a phase change): the ghost send
+            # lists may be stale, so rebuild before refreshing
             self.rebuild()
         tick = time.perf_counter()
         if self.domain.send_lists:
@@ -345,6 +348,7 @@ class Simulation:
         timers["halo"] += t1 - tick
         self._finish_step()
         if self.needs_rebuild:
+            # flagged by the step just completed; the refresh above was then redundant
             self.rebuild()
         t1 = time.perf_counter()
         self._launch_forces()

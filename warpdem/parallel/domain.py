@@ -18,6 +18,8 @@ narrower than W (too many ranks for the sample) is a ConfigError-like ``Decompos
 raised on every rank at the same rebuild.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 import warp as wp
 from mpi4py import MPI
@@ -40,6 +42,25 @@ class DecompositionError(RuntimeError):
 def grid_dims(size: int) -> list[int]:
     """Ranks per axis for ``size`` ranks, longest split on x."""
     return list(MPI.Compute_dims(size, 3))
+
+
+@dataclass
+class HaloLink:
+    """One direction of one axis of the ghost refresh: recorded launches, buffers, host views."""
+
+    dest: int
+    source: int
+    tag: int
+    pack: object
+    """Recorded pack launch, or None when nothing is sent."""
+    send: wp.array
+    index: wp.array
+    """Rows packed (kept alive for the recorded launch)."""
+    unpack: object
+    """Recorded unpack launch, or None when nothing is received."""
+    recv: wp.array
+    send_host: np.ndarray
+    recv_host: np.ndarray
 
 
 class Domain:
@@ -207,7 +228,7 @@ class Domain:
         """Per axis, per direction: recorded pack/unpack launches, their buffers and host views
         (made once per build)."""
         device = particles.device
-        plan: dict[int, list] = {}
+        plan: dict[int, list[HaloLink]] = {}
         for axis, dest, rows, source, recv_rows in self.send_lists:
             send = wp.zeros((len(rows), 9), dtype=Real, device=device)
             recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
@@ -222,10 +243,11 @@ class Domain:
                                         particles.angular_velocity],
                                device=device, record_cmd=True)
             # rows of one entry travel one way (down, then up, per axis): tag = that way
-            tag = len(plan.get(axis, []))
-            plan.setdefault(axis, []).append(
-                (dest, source, tag, pack if len(rows) and dest >= 0 else None, send, index,
-                 unpack if len(recv_rows) else None, recv, send.numpy(), recv.numpy()))
+            plan.setdefault(axis, []).append(HaloLink(
+                dest=dest, source=source, tag=len(plan.get(axis, [])),
+                pack=pack if len(rows) else None, send=send, index=index,
+                unpack=unpack if len(recv_rows) else None, recv=recv,
+                send_host=send.numpy(), recv_host=recv.numpy()))
         return list(plan.values())
 
     def refresh_ghosts(self, particles: Particles) -> None:
@@ -234,19 +256,17 @@ class Domain:
         then unpack kernels; the next axis forwards what this one received."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
-        for entries in self._refresh_plan:
-            requests = []
-            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
-                if source >= 0:
-                    requests.append(self.cart.Irecv(recv_host, source=source, tag=tag))
-            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
-                if pack is not None:
-                    pack.launch()
-                if dest >= 0:
-                    host = send_host if send.device.is_cpu else send.numpy()
-                    requests.append(self.cart.Isend(host, dest=dest, tag=tag))
+        for links in self._refresh_plan:
+            requests = [self.cart.Irecv(link.recv_host, source=link.source, tag=link.tag)
+                        for link in links if link.source >= 0]
+            for link in links:
+                if link.pack is not None:
+                    link.pack.launch()
+                if link.dest >= 0:
+                    host = link.send_host if link.send.device.is_cpu else link.send.numpy()
+                    requests.append(self.cart.Isend(host, dest=link.dest, tag=link.tag))
             MPI.Request.Waitall(requests)
-            for dest, source, tag, pack, send, _, unpack, recv, send_host, recv_host in entries:
-                if unpack is not None:
-                    write_back(recv, recv_host)
-                    unpack.launch()
+            for link in links:
+                if link.unpack is not None:
+                    write_back(link.recv, link.recv_host)
+                    link.unpack.launch()
