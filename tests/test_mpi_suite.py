@@ -73,12 +73,15 @@ def test_a_rank_that_raises_aborts_the_job():
 
 
 def test_more_ranks_than_the_sample_can_feed_exits_2(tmp_path):
-    """Refuse 6 ranks for 10 particles with exit 2 and one clear line."""
-    result = launch(6, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
-                    str(tmp_path / "out"), "--set", "sample.particles=10", timeout=200)
+    """Refuse 5 ranks (5 x 1 x 1 subdomains) for 100 particles with exit 2 and one clear
+    line, leaving no directory; warn when the ranks outnumber the cores."""
+    result = launch(5, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                    str(tmp_path / "out"), "--set", "sample.particles=100", timeout=200)
     assert result.returncode == 2, result.stderr[-2000:]
     assert "narrower than the halo" in result.stderr
     assert not (tmp_path / "out").exists()
+    if len(os.sched_getaffinity(0)) < 5:
+        assert "5 ranks share" in result.stderr
 
 
 def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):

@@ -115,8 +115,16 @@ def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"sample.packing_file = {str(path)!r}: not a warpdem results file "
                               f"with a 'final' group ({error})") from None
     else:
+        try:
+            text_lines = path.read_text().splitlines()
+        except UnicodeDecodeError:
+            raise ConfigError(f"sample.packing_file = {str(path)!r}: not a text file of "
+                              f"'x y z r' lines (nor a .h5 results file)") from None
+        except OSError as error:
+            raise ConfigError(f"sample.packing_file = {str(path)!r}: unreadable "
+                              f"({error.strerror or error})") from None
         rows = []
-        for number, line in enumerate(path.read_text().splitlines(), 1):
+        for number, line in enumerate(text_lines, 1):
             text = line.strip()
             if not text or text.startswith("#"):
                 continue
@@ -136,7 +144,57 @@ def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if len(radii) < 2 or np.any(radii <= 0):
         raise ConfigError(f"sample.packing_file = {str(path)!r}: needs at least two spheres, "
                           f"all with radius > 0")
+    overlap, i, j = worst_overlap(centres, radii)
+    if overlap > MAX_IMPORT_OVERLAP:
+        raise ConfigError(f"sample.packing_file = {str(path)!r}: spheres {i} and {j} (0-based) "
+                          f"overlap by {overlap:.3g} of the smaller radius, more than "
+                          f"{MAX_IMPORT_OVERLAP:g}: not a packing")
     return centres, radii
+
+
+MAX_IMPORT_OVERLAP = 0.05
+"""Largest overlap of an imported pair over the smaller radius [-]: a consolidated packing at
+500 kPa overlaps by about 1e-3 of a radius; 5 % means the file is not a packing."""
+
+
+def worst_overlap(centres: np.ndarray, radii: np.ndarray,
+                  chunk_pairs: int = 20_000_000) -> tuple[float, int, int]:
+    """The largest (R_i + R_j - |x_i - x_j|) / min(R_i, R_j) over touching pairs, with its
+    pair (0.0, -1, -1 when none overlap), from a cell grid of side 2 R_max. Stops at the first
+    chunk of particles that holds an overlap above MAX_IMPORT_OVERLAP (reporting that chunk's
+    worst), so a degenerate file costs little."""
+    n = len(radii)
+    side = 2.0 * float(radii.max())
+    cell = np.floor((centres - centres.min(axis=0)) / side).astype(np.int64)
+    dims = cell.max(axis=0) + 3
+    key = ((cell[:, 0] + 1) * dims[1] + cell[:, 1] + 1) * dims[2] + cell[:, 2] + 1
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    offsets = np.array([(dx * dims[1] + dy) * dims[2] + dz for dx in (-1, 0, 1)
+                        for dy in (-1, 0, 1) for dz in (-1, 0, 1)])
+    occupancy = int(np.max(np.unique(sorted_key, return_counts=True)[1]))
+    step = max(1, chunk_pairs // (27 * occupancy))
+    best, pair = 0.0, (-1, -1)
+    for start in range(0, n, step):
+        rows = np.arange(start, min(n, start + step))
+        near = key[rows][:, None] + offsets[None, :]
+        lo = np.searchsorted(sorted_key, near, side="left")
+        hi = np.searchsorted(sorted_key, near, side="right")
+        slot = np.arange(occupancy)
+        index = lo[:, :, None] + slot[None, None, :]
+        valid = index < hi[:, :, None]
+        other = order[np.where(valid, index, 0)]
+        mine = np.broadcast_to(rows[:, None, None], other.shape)
+        valid &= other > mine
+        gap = np.linalg.norm(centres[other] - centres[mine], axis=-1)
+        reach = radii[other] + radii[mine]
+        depth = np.where(valid, (reach - gap) / np.minimum(radii[other], radii[mine]), -np.inf)
+        k = int(np.argmax(depth))
+        if depth.flat[k] > best:
+            best, pair = float(depth.flat[k]), (int(mine.flat[k]), int(other.flat[k]))
+        if best > MAX_IMPORT_OVERLAP:
+            break
+    return best, pair[0], pair[1]
 
 
 def fitted_box(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,8 @@ import numpy as np
 from warpdem.io.results import read_results
 
 TINY = ["--preset", "tiny", "--set", "output.checkpoint_interval=2000",
-        "--set", "test.axial_strain=0.02"]
+        "--set", "test.strain_rate=100.0", "--set", "test.axial_strain=0.02"]
+"""A tiny run long enough (about 14,000 steps) for a kill after its first checkpoint."""
 
 
 def run_killed(command: list[str], out: Path, seed: int, timeout: float = 300) -> bool:

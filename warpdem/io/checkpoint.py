@@ -21,12 +21,15 @@ import numpy as np
 from mpi4py import MPI
 
 from warpdem.config import ConfigError
+from warpdem.io.outdir import config_hash
 from warpdem.parallel.domain import EXCHANGE_FIELDS
 from warpdem.parallel.reduce import gather_by_pid
 
 FORMAT = "warpdem-checkpoint"
-VERSION = 1
+VERSION = 2
 HISTORY = ["partner_pid", "shear", "rolling", "twisting", "contact_normal"]
+FINISHED_PHASE = 4
+"""Largest phase id a checkpoint holds (a finished run; warpdem/apps/triax.py)."""
 LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 
@@ -87,6 +90,8 @@ class Checkpointer:
             f.attrs["format"] = FORMAT
             f.attrs["version"] = VERSION
             f.attrs["config"] = self.config_text
+            f.attrs["config_hash"] = config_hash(self.config_text)
+            f.attrs["run_id"] = self.attrs["run_id"]
             f.attrs["state"] = json.dumps(data["state"])
             group = f.create_group("particles")
             for name, values in data["particles"].items():
@@ -103,7 +108,7 @@ def capture(test) -> dict:
     """The checkpoint contents of a test, in memory, on every rank (collective)."""
     sim = test.sim
     state = {
-        "phase": test.phase, "loop": test.loop, "info": test.info,
+        "phase": test.phase, "loop": test.loop, "info": test.info, "timing": test.totals(),
         "imported": test.imported, "next_frame": test.next_frame,
         "frames": test.vtu.frames if test.vtu is not None else [],
         "step": sim.step_count, "time": sim.time, "dt": sim.dt,
@@ -134,14 +139,56 @@ def read_checkpoint(directory: Path) -> dict:
             if int(f.attrs["version"]) != VERSION:
                 raise ConfigError(f"--resume {str(path)!r}: checkpoint version "
                                   f"{f.attrs['version']} is not {VERSION}")
-            data = {"config": f.attrs["config"], "state": json.loads(f.attrs["state"]),
+            data = {"config": f.attrs["config"], "config_hash": f.attrs["config_hash"],
+                    "run_id": f.attrs["run_id"], "state": json.loads(f.attrs["state"]),
                     "particles": {k: np.asarray(v) for k, v in f["particles"].items()},
                     "series": {k: np.asarray(v) for k, v in f["series"].items()}}
     except ConfigError:
         raise
     except (OSError, KeyError, ValueError) as error:
         raise ConfigError(f"--resume {str(path)!r}: unreadable checkpoint ({error})") from None
+    _self_check(data, path)
     return data
+
+
+def _self_check(data: dict, path: Path) -> None:
+    """ConfigError unless the checkpoint's parts agree: config text and its hash, the
+    particle count and pid set (0..N-1) of every particle array, the configured particle
+    count, the walls, the particles inside them, and the phase."""
+    import tomllib
+
+    from warpdem.config import build_config
+
+    def fail(what: str) -> None:
+        raise ConfigError(f"--resume {str(path)!r}: damaged checkpoint: {what}")
+
+    if config_hash(data["config"]) != data["config_hash"]:
+        fail("its settings do not match their recorded hash")
+    config = build_config(tomllib.loads(data["config"]))
+    part = data["particles"]
+    pid = part.get("pid")
+    if pid is None or not np.array_equal(pid, np.arange(len(pid))):
+        fail("the particle ids are not 0..N-1")
+    n = len(pid)
+    for name, values in part.items():
+        if len(values) != n:
+            fail(f"particle field {name!r} has {len(values)} rows, not {n}")
+    if not config.sample.packing_file and config.sample.particles != n:
+        fail(f"{n} particles, but its settings generate sample.particles = "
+             f"{config.sample.particles}")
+    state = data["state"]
+    if not (1 <= state["phase"] <= FINISHED_PHASE and state["step"] >= 0):
+        fail(f"phase {state['phase']} at step {state['step']}")
+    lower = np.asarray(state["walls"]["lower"])
+    upper = np.asarray(state["walls"]["upper"])
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
+            and np.all(upper > lower)):
+        fail(f"walls {lower.tolist()} - {upper.tolist()}")
+    margin = 2.0 * float(part["radius"].max())
+    outside = np.any((part["position"] < lower - margin) | (part["position"] > upper + margin),
+                     axis=1)
+    if np.any(outside):
+        fail(f"{int(outside.sum())} particles lie outside its walls")
 
 
 def restore(test, data: dict) -> None:
@@ -159,6 +206,8 @@ def restore(test, data: dict) -> None:
     servo.previous[:] = walls["previous"]
     servo.goal[:] = walls["goal"]
     servo.strain_rate[:] = walls["strain_rate"]
+    servo.current_rate[:] = walls["current_rate"]
+    servo.ramp_steps[:] = walls["ramp_steps"]
     servo.control = [AxisControl(v) for v in walls["control"]]
     sim = Simulation(test.comm, c.material.young_modulus, c.material.density,
                      np.asarray(walls["lower"]), np.asarray(walls["upper"]),
@@ -197,6 +246,7 @@ def restore(test, data: dict) -> None:
     test.phase = state["phase"]
     test.loop = state["loop"]
     test.info = state["info"]
+    test.timing = state["timing"]
     test.imported = state["imported"]
     test.next_frame = state["next_frame"]
     test.recorder = Recorder({k: list(v) for k, v in data["series"].items()

@@ -45,8 +45,15 @@ def read_results(path: Path) -> tuple[dict, dict, dict]:
     with h5py.File(path, "r") as f:
         series = {k: np.asarray(v) for k, v in f["series"].items()}
         final = {k: np.asarray(v) for k, v in f["final"].items()} if "final" in f else {}
-        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-    return series, final, attrs
+    return series, final, read_attrs(path)
+
+
+def read_attrs(path: Path) -> dict:
+    """The attributes of a results.h5 (strings decoded)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
 
 
 def write_curves(path: Path, series: dict) -> None:
