@@ -7,9 +7,10 @@ Runs, in-process on all ranks (prepared samples reused where the settings allow,
 each stage at its own resolution (STAGES; a finished test is skipped on a rerun):
 - studies: the paper's parametric studies (Figures 6, 7, 9, 11) over Y/sigma_r, alpha, phi and
   alpha_r, at reduced resolution (preset quick: 2,000 particles, I = 1e-3);
-- calibration: phi and alpha_r against the experimental phi_m and psi at 100 kPa (the
-  experiment gives no E or nu, so alpha and Y keep their Table 1 values and E, nu are not
-  targeted), 10,000 particles at I = 1e-3;
+- calibration: phi and alpha_r against the experiment's five angles (phi_m at 100 and 500 kPa,
+  psi at 100, 300 and 500 kPa; the experiment gives no E or nu, so alpha and Y keep their
+  Table 1 values), one parameter set for all pressures (warpdem/apps/calibrate.py), 10,000
+  particles at I = 1e-3;
 - table1: triaxial compression and extension at 100, 300 and 500 kPa with the calibrated phi
   and alpha_r at the paper's conditions (10,000 particles, 7.3 /s, I = 1e-4, to 20 %), and the
   Mohr-Coulomb envelope of the compression peaks (Figure 14);
@@ -24,7 +25,12 @@ import math
 import sys
 from pathlib import Path
 
-REFERENCE = Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "chende-sand.json"
+REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "reference" / "chende-sand.json"
+"""The paper's Chende sand values (its Tables 1 and 3, section 5)."""
+CHENDE_TARGETS = ["peak_friction_angle_deg@100e3=36.2", "peak_friction_angle_deg@500e3=34.7",
+                  "dilatancy_angle_deg@100e3=12.8", "dilatancy_angle_deg@300e3=10.1",
+                  "dilatancy_angle_deg@500e3=9.7"]
+"""The experiment's five angles, each within the default 1 deg."""
 
 
 def studies(small: bool) -> dict:
@@ -73,7 +79,7 @@ def main(argv: list[str]) -> int:
 
     from warpdem.apps import calibrate, sweep
     from warpdem.cli import _setup_logging
-    from warpdem.config import config_to_dict, load_config
+    from warpdem.config import load_config
 
     comm = MPI.COMM_WORLD
     _setup_logging(comm.rank, comm.size, False)
@@ -101,26 +107,37 @@ def main(argv: list[str]) -> int:
         return runner.run(config, directory)
 
     reference = json.loads(REFERENCE.read_text()) if REFERENCE.is_file() else None
-    # E and nu are not targeted (infinite tolerance): the experiment gives neither
-    targets = {"young_modulus": 0.0, "poisson_ratio": 0.0,
-               "peak_friction_angle_deg": 36.2, "dilatancy_angle_deg": 12.8}
-    tolerances = {"young_modulus": math.inf, "poisson_ratio": math.inf,
-                  "peak_friction_angle_deg": 1.0, "dilatancy_angle_deg": 1.0}
     preset, sets = stage_sets("calibration")
     start = load_config(None, preset, sets)
     calibration_dir = out / "calibration"
     saved = calibration_dir / "result.json"
+    items = CHENDE_TARGETS[:1] + CHENDE_TARGETS[2:4] if small else CHENDE_TARGETS
+    targets = calibrate.parse_targets(items, start.test.confining_pressure)
+    free = calibrate.parse_free([])
     if args.report_only:
         results["calibration"] = json.loads(saved.read_text())
     else:
-        cal = calibrate.calibrate(config_to_dict(start), targets, tolerances, 4 if small else 14,
-                                  calibration_dir, runner)
-        m = cal["config"].material
-        results["calibration"] = {"targets": targets, "converged": cal["converged"],
-                                  "tests": len(cal["history"]), "history": cal["history"],
-                                  "friction_angle_deg": m.friction_angle_deg,
-                                  "rolling_stiffness": m.rolling_stiffness}
+        def evaluate(parameter_sets: list[dict]) -> list[dict]:
+            out_rows = []
+            for params in parameter_sets:
+                assigned = [f"{k}={v!r}" for k, v in params.items()]
+                row = {}
+                for t in targets:
+                    name = "calibration/" + calibrate.test_name(params, t.pressure)
+                    summary = run("calibration", name, assigned + [
+                        f"test.confining_pressure={t.pressure!r}"])
+                    row[t.label] = summary[t.name]
+                out_rows.append(row)
+            return out_rows
+
+        pressures_used = len({t.pressure for t in targets})
+        cal = calibrate.calibrate(targets, free, pressures_used * (3 if small else 12), evaluate)
+        results["calibration"] = {
+            "targets": [vars(t) | {"label": t.label} for t in targets],
+            "converged": cal["converged"], "reason": cal["reason"], "tests": cal["tests"],
+            "history": cal["history"], **{k.split(".")[1]: v for k, v in cal["values"].items()}}
         if comm.rank == 0:
+            calibration_dir.mkdir(parents=True, exist_ok=True)
             saved.write_text(json.dumps(results["calibration"], indent=1, default=float))
             calibrate.write_history(calibration_dir / "calibration.csv", cal["history"])
     cal = results["calibration"]
@@ -230,24 +247,25 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
                       f"(paper DEM {mc['paper_dem']}, experiment {mc['experiment']})."]
         lines.append("")
     cal = results["calibration"]
-    lines += ["## Calibration against the experiment at 100 kPa", "",
-              f"Targets: phi_m {cal['targets']['peak_friction_angle_deg']} deg and psi "
-              f"{cal['targets']['dilatancy_angle_deg']} deg (experiment), each within 1 deg; "
-              "alpha and Y keep their Table 1 values and E, nu are not targeted (the experiment "
-              "gives neither).",
+    labels = [t["label"] for t in cal["targets"]]
+    lines += ["## Calibration against the experiment", "",
+              "Targets (experiment, each within its tolerance): " + ", ".join(
+                  f"{t['label']} = {t['value']:g} +- {t['tolerance']:g}" for t in cal["targets"])
+              + "; free: phi in [10, 40] deg and alpha_r in [0, 1.5]; alpha and Y keep their "
+              "Table 1 values (the experiment gives no E or nu). One parameter set for all "
+              "pressures, searched by warpdem/apps/calibrate.py.",
               f"Result after {cal['tests']} tests: "
-              f"{'converged' if cal['converged'] else 'not converged'}, phi = "
-              f"{cal['friction_angle_deg']:.3g} deg, alpha_r = {cal['rolling_stiffness']:.3g} "
-              "(Table 1: 22 deg, 0.6); the table1 tests use these two values.", "",
-              "| test | alpha | Y [MPa] | phi [deg] | alpha_r | E [MPa] | nu | phi_m | psi |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              f"{'converged' if cal['converged'] else 'not converged (' + cal['reason'] + ')'}"
+              f", phi = {cal['friction_angle_deg']:.4g} deg, alpha_r = "
+              f"{cal['rolling_stiffness']:.4g} (Table 1: 22 deg, 0.6); the table1 tests use "
+              "these two values.", "",
+              "| phi [deg] | alpha_r | " + " | ".join(labels) + " | S |",
+              "|---|---|" + "---|" * len(labels) + "---|"]
     for h in cal["history"]:
-        lines.append(f"| {h['test']} | {h['material.stiffness_ratio']:.3g} | "
-                     f"{h['material.young_modulus'] / 1e6:.4g} | "
-                     f"{h['material.friction_angle_deg']:.3g} | "
-                     f"{h['material.rolling_stiffness']:.3g} | {_fmt(h['young_modulus'] / 1e6)} |"
-                     f" {_fmt(h['poisson_ratio'])} | {_fmt(h['peak_friction_angle_deg'])} | "
-                     f"{_fmt(h['dilatancy_angle_deg'])} |")
+        lines.append(f"| {h['material.friction_angle_deg']:.4g} | "
+                     f"{h['material.rolling_stiffness']:.4g} | "
+                     + " | ".join(_fmt(h[label]) for label in labels)
+                     + f" | {_fmt(h['score'])} |")
     lines.append("")
     discussion = Path(__file__).resolve().parents[1] / "docs" / "validation_discussion.md"
     if discussion.is_file() and results["preset"] != "tiny":

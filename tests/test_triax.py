@@ -72,6 +72,22 @@ def test_servo_holds_lateral_stress_and_sample_contracts_then_dilates(compressio
     assert q.max() > 0.5e5
 
 
+def test_shear_starts_without_a_jump(compression):
+    """The axial walls start from rest (test.rate_ramp_steps = 100): over the first 0.2 % of
+    axial strain q rises without dropping by more than 1 % of sigma_r between rows, and q at
+    0.05 % stays below q at 0.1 %. A wall started at full speed (the tiny test, ramp 0)
+    overshoots to 116 kPa at 0.03 % and drops 12.6 kPa between rows: both bounds fail."""
+    out, _ = compression
+    series, _, _ = read_results(out / "results.h5")
+    shear = series["phase"] == SHEAR
+    ea = series["axial_strain"][shear]
+    q = series["deviator_stress"][shear]
+    early = ea <= 2e-3
+    assert early.sum() > 10
+    assert np.min(np.diff(q[early])) > -0.01 * 1.0e5
+    assert q[ea <= 5e-4].max() < np.interp(1e-3, ea, q)
+
+
 def test_extension_runs_and_unloads_axially(tmp_path):
     """Run the extension test: axial stress falls below sigma_r, axial strain negative."""
     result = run_cli("triax", "--preset", "tiny", "--output-dir", str(tmp_path),
@@ -83,6 +99,11 @@ def test_extension_runs_and_unloads_axially(tmp_path):
     assert series["deviator_stress"][shear].min() < -0.3e5
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["mode"] == "extension" and summary["peak_friction_angle_deg"] > 10
+    # E50 from half the rise to the peak, not from a start-up jump: with the ramp E50 / E is
+    # 2.1 here (the peak comes early in extension, so half of it falls where the sample is
+    # stiffest); with the wall at full speed at once it was 453 / 13 MPa = 34
+    assert 0.2 * summary["young_modulus"] < summary["young_modulus_50"] \
+        < 4.0 * summary["young_modulus"]
 
 
 def test_gather_sum_gives_the_scatter_bits(tmp_path):

@@ -5,7 +5,8 @@ of shear; axial = z; q = sigma_a - sigma_r with sigma_r the mean lateral wall st
 Definitions (docs/analysis.md gives the same with their fit ranges):
 - E: least-squares slope of q against eps_a over 0 <= |eps_a| <= elastic_strain;
 - nu = (1 - d eps_v / d eps_a) / 2 with the slope fitted over the same range;
-- E50: secant modulus at q = q_peak / 2;
+- E50: secant modulus from the start of shear to where q first reaches half its rise to the
+  peak, the crossing interpolated between rows (``secant_modulus_50``);
 - phi_m = asin((s1 - s3) / (s1 + s3)) at the peak of that ratio;
 - psi = asin(-r / (2 - r)) with r = d eps_v / d|eps_a| at the maximum dilation rate (most
   negative r), r from least-squares slopes over sliding windows of ``window_strain``;
@@ -27,6 +28,22 @@ def _slope(x: np.ndarray, y: np.ndarray) -> float:
     if len(x) < 2 or np.ptp(x) == 0:
         return math.nan
     return float(np.polyfit(x, y, 1)[0])
+
+
+def secant_modulus_50(ea: np.ndarray, q: np.ndarray) -> float:
+    """E50 [Pa]: the secant from the first row to where q first reaches half its rise to the
+    peak, q0 + (q_peak - q0) / 2, with the crossing strain interpolated linearly between the
+    bracketing rows; ``ea`` |axial strain| and ``q`` the deviator (driving sign) up to the
+    peak. NaN without a rise."""
+    if len(q) < 2:
+        return math.nan
+    rise = float(q[-1] - q[0])
+    if not rise > 0:
+        return math.nan
+    half = q[0] + 0.5 * rise
+    k = int(np.nonzero(q >= half)[0][0])
+    e50 = float(np.interp(half, [q[k - 1], q[k]], [ea[k - 1], ea[k]])) - float(ea[0])
+    return 0.5 * rise / e50 if e50 > 0 else math.nan
 
 
 def shear_curves(series: dict) -> dict:
@@ -65,16 +82,7 @@ def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
     poisson = 0.5 * (1.0 - sign * dv) if math.isfinite(dv) else math.nan
     peak = int(np.argmax(q_drive)) if len(q_drive) else 0
     q_peak = float(q_drive[peak]) if len(q_drive) else math.nan
-    young50 = math.nan
-    if len(q_drive) > 1 and q_peak > 0:
-        above = np.nonzero(q_drive[: peak + 1] >= 0.5 * q_peak)[0]
-        if len(above):
-            k = int(above[0])
-            if k > 0:
-                e50 = np.interp(0.5 * q_peak, [q_drive[k - 1], q_drive[k]], [ea[k - 1], ea[k]])
-            else:
-                e50 = ea[k]
-            young50 = 0.5 * q_peak / e50 if e50 > 0 else math.nan
+    young50 = secant_modulus_50(ea[: peak + 1], q_drive[: peak + 1]) if len(q_drive) else math.nan
     s1 = np.maximum(c["axial_stress"], c["lateral_stress"])
     s3 = np.minimum(c["axial_stress"], c["lateral_stress"])
     ratio = (s1 - s3) / np.where(s1 + s3 > 0, s1 + s3, np.inf)

@@ -1,4 +1,4 @@
-"""Command line: ``python -m warpdem {triax,bench,analyze,info}``.
+"""Command line: ``python -m warpdem {triax,sweep,calibrate,analyze,bench,info}``.
 
 The only module that reads argv, configures logging, picks the device, names MPI.COMM_WORLD and
 calls Abort. Bad input exits 2 with one line, before anything is simulated or written; an
@@ -68,6 +68,8 @@ def _parser() -> argparse.ArgumentParser:
     triax.add_argument("--output-dir", default="triax-out", help="where results go")
     triax.add_argument("--resume", metavar="DIR",
                        help="continue the interrupted run in DIR from its last checkpoint")
+    triax.add_argument("--overwrite", action="store_true",
+                       help="remove an earlier run's files from --output-dir before starting")
     triax.add_argument("--verbose", action="store_true")
 
     bench = sub.add_parser("bench", help="time the full DEM step on a dense packing")
@@ -91,18 +93,19 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--output-dir", default="sweep-out")
     sweep.add_argument("--verbose", action="store_true")
 
-    cal = sub.add_parser("calibrate", help="fit alpha, Y, phi, alpha_r to target E, nu, phi_m, psi")
+    cal = sub.add_parser("calibrate", help="fit free parameters to targets at several "
+                                           "confining pressures")
     _add_settings(cal)
-    cal.add_argument("--target", action="append", default=[], metavar="NAME=VALUE",
-                     help="young_modulus, poisson_ratio, peak_friction_angle_deg, "
-                          "dilatancy_angle_deg (all four)")
-    cal.add_argument("--tolerance-modulus", type=float, default=0.05,
-                     help="relative tolerance on E [-]")
-    cal.add_argument("--tolerance-poisson", type=float, default=0.02,
-                     help="absolute tolerance on nu [-]")
-    cal.add_argument("--tolerance-angle", type=float, default=1.0,
-                     help="absolute tolerance on phi_m and psi [deg]")
+    cal.add_argument("--target", action="append", default=[],
+                     metavar="NAME[@PRESSURE]=VALUE[+-TOL]",
+                     help="a wanted summary value (peak_friction_angle_deg, dilatancy_angle_deg,"
+                          " young_modulus, young_modulus_50, poisson_ratio) at a confining "
+                          "pressure [Pa] (default test.confining_pressure), with a tolerance")
+    cal.add_argument("--free", action="append", default=[], metavar="KEY=LOW:HIGH",
+                     help="a searched config key and its range (default phi in [10, 40] deg "
+                          "and alpha_r in [0, 1.5])")
     cal.add_argument("--budget", type=int, default=40, help="most tests to run")
+    cal.add_argument("--group-size", type=int, help="ranks per test (default: all ranks)")
     cal.add_argument("--output-dir", default="calibrate-out")
     cal.add_argument("--verbose", action="store_true")
 
@@ -123,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         return _analyze(args)
     comm = _comm()
     _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
+    _warn_oversubscribed(comm)
     command = {"triax": _triax, "bench": _bench, "sweep": _sweep,
                "calibrate": _calibrate}[args.command]
     return guarded(comm, lambda: command(args, comm))
@@ -157,25 +161,36 @@ def _info() -> int:
 
 
 def _triax(args, comm) -> int:
+    from warpdem.apps.triax import check_plan
     from warpdem.config import build_config, config_to_toml, load_config
+    from warpdem.io import outdir
     from warpdem.parallel.domain import DecompositionError
 
     checkpoint = None
-    if args.resume:
+    created = False
+    if args.resume is not None:
         import tomllib
 
         from warpdem.io.checkpoint import read_checkpoint
 
-        if args.config or args.preset or args.set:
+        if args.config or args.preset or args.set or args.overwrite:
             raise ConfigError("--resume takes the settings of the interrupted run: drop "
-                              "--config, --preset and --set")
-        checkpoint = read_checkpoint(Path(args.resume))
-        config = build_config(tomllib.loads(checkpoint["config"]))
+                              "--config, --preset, --set and --overwrite")
         out = Path(args.resume)
+        checkpoint = read_checkpoint(out)
+        config = build_config(tomllib.loads(checkpoint["config"]))
+        run_id = checkpoint["run_id"]
+        outdir.verdict_on_rank0(comm, lambda: outdir.check_resume(out, checkpoint))
     else:
         config = load_config(args.config, args.preset, args.set)
+        if not args.output_dir:
+            raise ConfigError("--output-dir '': must name a directory")
         out = Path(args.output_dir)
-    _check_packing(config)
+        radii = _check_packing(config)
+        check_plan(config, radii)
+        created = outdir.verdict_on_rank0(comm,
+                                          lambda: outdir.check_new_run(out, args.overwrite))
+        run_id = comm.bcast(outdir.new_run_id() if comm.rank == 0 else None, root=0)
     _init_warp(config.run.device, args.verbose)
     from warpdem.apps.triax import PhaseBudgetError, Triaxial, print_table
     from warpdem.io import results
@@ -183,7 +198,7 @@ def _triax(args, comm) -> int:
     from warpdem.simulation import UnstableError
 
     config_text = config_to_toml(config)
-    attrs = _attrs(config_text, comm.size)
+    attrs = _attrs(config_text, comm.size) | {"run_id": run_id}
     test = Triaxial(config, comm, out)
     code = 0
     summary = None
@@ -197,10 +212,11 @@ def _triax(args, comm) -> int:
                          test.sim.step_count, test.phase, comm.size)
             else:
                 test.generate()
-        except DecompositionError as error:
+        except (DecompositionError, ConfigError) as error:
+            if created:
+                out.rmdir()  # made by the probe, still empty: leave no trace
             raise ConfigError(str(error)) from None
-        if comm.rank == 0:
-            out.mkdir(parents=True, exist_ok=True)
+        if comm.rank == 0 and checkpoint is None:
             (out / "config.toml").write_text(config_text)
         test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
                                         config_text, attrs)
@@ -227,8 +243,10 @@ def _sweep(args, comm) -> int:
     vary = sweep.parse_vary(args.vary)
     tests = sweep.plan({"config": args.config, "preset": args.preset, "set": args.set}, vary,
                        args.zip)
+    from warpdem.apps.triax import check_plan
+
     for test in tests:
-        _check_packing(test["config"])
+        check_plan(test["config"], _check_packing(test["config"]))
     if args.group_size is not None and not (1 <= args.group_size <= comm.size):
         raise ConfigError(f"--group-size {args.group_size}: must be in [1, {comm.size}]")
     _init_warp(tests[0]["config"].run.device, args.verbose)
@@ -243,45 +261,82 @@ def _sweep(args, comm) -> int:
 
 
 def _calibrate(args, comm) -> int:
-    from warpdem.apps import calibrate
-    from warpdem.apps.sweep import TestRunner
-    from warpdem.config import config_to_dict, config_to_toml, load_config
+    from warpdem.apps import calibrate, sweep
+    from warpdem.apps.triax import check_plan
+    from warpdem.config import config_to_toml, load_config
 
-    targets = calibrate.parse_targets(args.target)
-    for name, value in (("--tolerance-modulus", args.tolerance_modulus),
-                        ("--tolerance-poisson", args.tolerance_poisson),
-                        ("--tolerance-angle", args.tolerance_angle)):
-        if not (value > 0 and math.isfinite(value)):
-            raise ConfigError(f"{name} {value!r}: must be a positive number")
-    if args.budget < 4:
-        raise ConfigError(f"--budget {args.budget}: must be at least 4 tests")
-    config = load_config(args.config, args.preset, args.set)
-    _check_packing(config)
-    _init_warp(config.run.device, args.verbose)
-    tolerances = {"young_modulus": args.tolerance_modulus * targets["young_modulus"],
-                  "poisson_ratio": args.tolerance_poisson,
-                  "peak_friction_angle_deg": args.tolerance_angle,
-                  "dilatancy_angle_deg": args.tolerance_angle}
+    base = load_config(args.config, args.preset, args.set)
+    targets = calibrate.parse_targets(args.target, base.test.confining_pressure)
+    free = calibrate.parse_free(args.free)
+    pressures = sorted({t.pressure for t in targets})
+    if args.budget < len(pressures) * (len(free) + 1):
+        raise ConfigError(f"--budget {args.budget}: the first design needs "
+                          f"{len(pressures) * (len(free) + 1)} tests ({len(free) + 1} parameter "
+                          f"sets at {len(pressures)} pressures)")
+    size = args.group_size or comm.size
+    if not (1 <= size <= comm.size) or comm.size % size:
+        raise ConfigError(f"--group-size {args.group_size}: must divide the {comm.size} ranks")
+
+    def configs(params: dict) -> list:
+        sets = [f"{k}={v!r}" for k, v in params.items()]
+        return [load_config(args.config, args.preset, args.set + sets +
+                            [f"test.confining_pressure={p!r}"]) for p in pressures]
+
+    # every corner of the box must be a valid, usable test before anything runs
+    for corner in ({p.key: p.low for p in free}, {p.key: p.high for p in free}):
+        for config in configs(corner):
+            check_plan(config, _check_packing(config))
+    _init_warp(base.run.device, args.verbose)
     out = Path(args.output_dir)
-    result = calibrate.calibrate(config_to_dict(config), targets, tolerances, args.budget, out,
-                                 TestRunner(comm))
-    if comm.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+
+    def evaluate(sets: list[dict]) -> list[dict]:
+        tests = []
+        for params in sets:
+            for p, config in zip(pressures, configs(params)):
+                tests.append({"name": calibrate.test_name(params, p), "values": {},
+                              "config": config})
+        rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests", size)}
+        return [{t.label: rows[calibrate.test_name(params, t.pressure)].get(t.name, math.nan)
+                 for t in targets} for params in sets]
+
+    result = calibrate.calibrate(targets, free, args.budget, evaluate, comm.size // size)
+    if comm.rank == 0 and result["best"] is not None:
         calibrate.write_history(out / "calibration.csv", result["history"])
-        (out / "calibrated.toml").write_text(config_to_toml(result["config"]))
-        m = result["config"].material
-        print(f"{'converged' if result['converged'] else 'NOT converged'} after "
-              f"{len(result['history'])} tests: alpha {m.stiffness_ratio:.4g}, Y "
-              f"{m.young_modulus:.4g} Pa, phi {m.friction_angle_deg:.4g} deg, alpha_r "
-              f"{m.rolling_stiffness:.4g}; settings in {out / 'calibrated.toml'}")
+        best = load_config(args.config, args.preset, args.set + [
+            f"{k}={v!r}" for k, v in result["values"].items()])
+        (out / "calibrated.toml").write_text(config_to_toml(best))
+        values = ", ".join(f"{k} = {v:.4g}" for k, v in result["values"].items())
+        misses = ", ".join(f"{t.label} {result['best'][t.label]:.3g} (target {t.value:g} +- "
+                           f"{t.tolerance:g})" for t in targets)
+        print(f"{'converged' if result['converged'] else 'NOT converged'} "
+              f"({result['reason']}) after {result['tests']} tests: {values}; {misses}; "
+              f"settings in {out / 'calibrated.toml'}")
     return 0 if result["converged"] else 4
 
 
-def _check_packing(config) -> None:
+def _check_packing(config):
+    """Radii of the configured packing file [m] (ConfigError when unusable), or None."""
     if config.sample.packing_file:
         from warpdem.packing import read_packing
 
-        read_packing(config.sample.packing_file)
+        return read_packing(config.sample.packing_file)[1]
+    return None
+
+
+def _warn_oversubscribed(comm) -> None:
+    """Warn (rank 0) when this node runs more ranks than it has cores for this process."""
+    import os
+
+    from mpi4py import MPI
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    ranks = node.size
+    node.Free()
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if comm.rank == 0 and cores and ranks > cores:
+        log.warning("warning: %d ranks share %d cores on this node: the ranks wait for each "
+                    "other at every step, so this runs slower than %d ranks would",
+                    ranks, cores, cores)
 
 
 def _attrs(config_text: str, ranks: int) -> dict:
@@ -293,6 +348,8 @@ def _attrs(config_text: str, ranks: int) -> dict:
 
 def _analyze(args) -> int:
     import tomllib
+
+    import numpy as np
 
     from warpdem.analysis import ELASTIC_STRAIN, analyze
     from warpdem.io import results
@@ -309,6 +366,12 @@ def _analyze(args) -> int:
     strain = args.elastic_strain if args.elastic_strain is not None else ELASTIC_STRAIN
     if not (0 < strain < 0.2):
         return _fail(f"--elastic-strain {strain!r}: must be in (0, 0.2)")
+    from warpdem.analysis import PHASE_SHEAR
+
+    shear_rows = int(np.sum(np.asarray(series.get("phase", [])) == PHASE_SHEAR))
+    if shear_rows < 2:
+        return _fail(f"analyze {str(path)!r}: {shear_rows} shear rows: the run stopped before "
+                     f"it sheared (nothing to analyze)")
     values = analyze(series, mode, elastic_strain=strain)
     summary_path = directory / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}

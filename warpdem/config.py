@@ -88,7 +88,7 @@ class SampleConfig:
     """Import spheres instead of generating: text 'x y z r' lines or an earlier results.h5."""
     box_porosity: float = 0.40
     """Porosity the (cubic) box is sized for with the nominal radii [-]."""
-    cloud_porosity: float = 0.85
+    cloud_porosity: float = 0.70
     """Porosity of the loose random cloud (radii shrunk to fit) before expansion [-]."""
     aspect_ratio: float = 1.0
     """Box height over width, z over x and y [-]."""
@@ -128,8 +128,9 @@ class SampleConfig:
 class PrepareConfig:
     expand_target: str = "stress"
     """Radius expansion goal: 'stress' (mean wall stress) or 'porosity'."""
-    expand_stress: float = 0.0
-    """Mean stress that ends expansion [Pa]; 0 = test.confining_pressure."""
+    expand_stress: float = 10.0e3
+    """Mean wall stress that ends expansion [Pa]; 0 = test.confining_pressure. Consolidation
+    then takes the sample to sigma_r (the reference preparation expands to 10 kPa)."""
     expand_porosity: float = 0.40
     """Porosity that ends expansion when expand_target = 'porosity' [-]."""
     target_porosity: float = 0.0
@@ -137,10 +138,18 @@ class PrepareConfig:
     is above this value, the sphere friction, starting at the generation friction, is lowered
     by 1 % every check_interval steps (about 5 % per 500 steps), with the walls servo-held at
     sigma_r; 0 = off (the porosity is what expansion and consolidation give) [-]."""
-    max_multiplier: float = 1.001
-    """Largest radius multiplier per step, m_max, far from the goal [-]."""
-    final_max_multiplier: float = 1.00001
-    """m_max after the goal was first reached [-]."""
+    max_multiplier: float = 1.0025
+    """Fast radius multiplier per growth update, while the mean stress is below
+    slow_stress_fraction of the goal (scaled by (goal - p) / goal); it sets the porosity
+    (docs/validation.md: 1.0025 gives the reference preparation's 0.413 at 100 kPa on 10,000
+    spheres, YADE's 1.003 gives 0.402-0.405 here) [-]."""
+    final_max_multiplier: float = 1.000025
+    """Slow radius multiplier per growth update, while the mean stress is at or above
+    slow_stress_fraction of the goal (scaled by (goal - p) / goal) [-]."""
+    slow_stress_fraction: float = 0.5
+    """Share of the expansion goal stress at and above which growth is slow [-]."""
+    growth_interval: int = 10
+    """Steps between radius growth updates (YADE radiusControlInterval) [-]."""
     check_interval: int = 100
     """Steps between stop-criterion checks [-]."""
     max_steps: int = 2_000_000
@@ -161,6 +170,10 @@ class PrepareConfig:
                 and 1 < self.final_max_multiplier <= self.max_multiplier,
                 "prepare.final_max_multiplier", self.final_max_multiplier,
                 "in (1, prepare.max_multiplier]")
+        require(_finite(self.slow_stress_fraction) and 0 < self.slow_stress_fraction <= 1,
+                "prepare.slow_stress_fraction", self.slow_stress_fraction, "in (0, 1]")
+        require(isinstance(self.growth_interval, int) and 1 <= self.growth_interval,
+                "prepare.growth_interval", self.growth_interval, "an integer >= 1")
         require(isinstance(self.check_interval, int) and self.check_interval >= 1,
                 "prepare.check_interval", self.check_interval, "an integer >= 1")
         require(isinstance(self.max_steps, int) and self.max_steps >= 1, "prepare.max_steps",
@@ -203,6 +216,16 @@ class TestConfig:
     """Constant true axial strain rate [1/s]."""
     axial_strain: float = 0.20
     """Target |axial strain| (logarithmic) that ends the shear [-]."""
+    max_steps: int = 100_000_000
+    """Largest planned number of shear steps; a test planning more is refused before it
+    starts (the paper's test plans about 1.1e6) [-]."""
+    allow_dynamic: bool = False
+    """Accept a planned inertial number above 1e-2, ten times the paper's quasi-static limit
+    (a dynamic test; its E, nu and angles are not those of the quasi-static response)."""
+    rate_ramp_steps: float = 100.0
+    """Time constant of the axial wall speed's start from rest [steps]: each step the rate
+    moves by (target - rate) / rate_ramp_steps (YADE strainDamping 0.99 = 100); 0 = full
+    speed at the first step."""
 
     def __post_init__(self) -> None:
         require(self.mode in ("compression", "extension"), "test.mode", self.mode,
@@ -213,6 +236,13 @@ class TestConfig:
                 self.strain_rate, "> 0 [1/s]")
         require(_finite(self.axial_strain) and 0 < self.axial_strain < 1, "test.axial_strain",
                 self.axial_strain, "in (0, 1)")
+        require(isinstance(self.max_steps, int) and self.max_steps >= 1, "test.max_steps",
+                self.max_steps, "an integer >= 1")
+        require(isinstance(self.allow_dynamic, bool), "test.allow_dynamic", self.allow_dynamic,
+                "true or false")
+        require(_finite(self.rate_ramp_steps) and (self.rate_ramp_steps == 0
+                                                   or self.rate_ramp_steps >= 1),
+                "test.rate_ramp_steps", self.rate_ramp_steps, "0 (off) or >= 1 [steps]")
 
 
 @dataclass(frozen=True)
@@ -297,14 +327,15 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "tiny": {
         "sample": {"particles": 300},
         "test": {"strain_rate": 400.0, "axial_strain": 0.05},
-        "prepare": {"final_max_multiplier": 1.0001},
+        "prepare": {"final_max_multiplier": 1.001, "expand_stress": 0.0},
         "servo": {"stress_tolerance": 0.02, "unbalanced_limit": 0.02},
         "output": {"record_interval": 100, "plots": False},
     },
 }
 """Named starting points: 'paper' = Table 1 of the paper (Chende sand, 10,000 particles);
 'quick' = 2,000 particles at an inertial number near 1e-3 (minutes on 2 cores); 'tiny' = a few
-hundred particles for tests."""
+hundred particles for tests, expanded straight to sigma_r (a 300-sphere cloud's collision
+pressure is of the order of 10 kPa, so a 10 kPa goal cannot tell it from a jam)."""
 
 
 def _hint(word: str, options: list[str]) -> str:

@@ -1,230 +1,296 @@
-"""``python -m warpdem calibrate``: the paper's calibration procedure (section 4.5), automated.
+"""``python -m warpdem calibrate``: one parameter set fitted to targets at several pressures.
 
-Given target E, nu, phi_m and psi at one confining pressure:
-1. alpha (material.stiffness_ratio) for nu (nu falls with alpha);
-2. Y (material.young_modulus) for E (E is about proportional to Y: a scaling step, then a
-   secant search);
-3. phi (material.friction_angle_deg) for psi, then alpha_r (material.rolling_stiffness) for
-   phi_m (both responses grow with their parameter), looping over 3 and 4 until all four values
-   are within tolerance or the test budget is spent.
-Each step is a 1-D search: bracket the target by stepping from the current value, then secant
-steps safeguarded by bisection. Steps 3-4 change only post-consolidation settings, so they
-reuse one prepared sample (see apps/sweep.py); steps 1-2 prepare anew for each test.
-Failure modes, detected and logged: a response that does not bracket the target within the
-parameter's range (target unreachable, or the response is not monotonic there), and a
-bracket whose ends contradict the expected direction (noise from the random sample larger than
-the effect): the search then keeps the best test so far and says so.
+Targets are summary values at confining pressures, each with a tolerance,
+``NAME[@PRESSURE]=VALUE[+-TOLERANCE]`` (e.g. ``peak_friction_angle_deg@500e3=34.7+-1``); the
+free parameters are config keys with ranges, ``KEY=LOW:HIGH`` (default
+material.friction_angle_deg in [10, 40] and material.rolling_stiffness in [0, 1.5]).
+The fit is the least-squares problem
+
+    minimise S(x) = sum_k ((f_k(x) - t_k) / tol_k)^2 over the box of the free parameters,
+
+converged when a tested x has every |f_k(x) - t_k| <= tol_k. A parameter set costs one test
+per pressure named by the targets.
+
+Search (a trust-region response-surface method with sequential design; no 1-D secant that
+creeps): in unit coordinates u of the box,
+1. the first design is the centre and one step of a quarter range along each axis (d + 1 sets);
+2. every round each target's response f_k is fitted over all finished tests, by least squares
+   weighted towards the best set so far (weight 1 / (1 + (|u - u_best| / rho)^2)): linear in
+   u, quadratic (with cross terms) once there are twice as many sets as quadratic terms, so
+   the fit also averages the sample-to-sample noise of the tests;
+3. the model's S is minimised over the trust region |u - u_best|_inf <= rho (4,096 seeded
+   random candidates and the best set); the next sets are its minimiser and, with several
+   rank groups, the next minimisers at least rho / 2 apart (a batch that runs in parallel);
+4. rho doubles (at most 0.5) when a round improves the best S and halves otherwise; the search
+   stops converged, when the budget cannot pay another set, or when rho < 1e-3 (the best
+   compromise: the targets cannot all be met in the box, or noise dominates).
+Every test is a sweep test (warpdem/apps/sweep.py) named by its parameter values and pressure:
+finished tests are read back (a calibration run again resumes where it stopped, because the
+proposals are a deterministic function of the finished tests), tests whose preparation
+agrees reuse one prepared sample, and ``--group-size`` runs tests on rank groups at once.
 """
 
 import csv
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-from warpdem.config import ConfigError, build_config, config_to_toml
+import numpy as np
+
+from warpdem.config import ConfigError
 
 log = logging.getLogger(__name__)
 
+DEFAULT_TOLERANCES = {"young_modulus": ("relative", 0.05), "young_modulus_50": ("relative", 0.05),
+                      "poisson_ratio": ("absolute", 0.02),
+                      "peak_friction_angle_deg": ("absolute", 1.0),
+                      "dilatancy_angle_deg": ("absolute", 1.0)}
+"""Tolerance of a target given without one."""
+DEFAULT_FREE = ["material.friction_angle_deg=10:40", "material.rolling_stiffness=0:1.5"]
+CANDIDATES = 4096
+MIN_RADIUS = 1e-3
+
 
 @dataclass(frozen=True)
-class Knob:
-    """One calibrated parameter and the value it controls."""
+class Target:
+    """A summary value wanted at a confining pressure."""
+
+    name: str
+    pressure: float
+    """Confining pressure [Pa]."""
+    value: float
+    tolerance: float
+
+    @property
+    def label(self) -> str:
+        return f"{self.name}@{self.pressure / 1e3:g}kPa"
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """A config key searched over [low, high]."""
 
     key: str
-    target: str
-    increasing: bool
-    """True if the response grows with the parameter."""
     low: float
     high: float
-    multiplicative: bool
+
+    def value(self, u: float) -> float:
+        return self.low + u * (self.high - self.low)
 
 
-KNOBS = {
-    "poisson_ratio": Knob("material.stiffness_ratio", "poisson_ratio", False, 0.01, 2.0, True),
-    "young_modulus": Knob("material.young_modulus", "young_modulus", True, 1e6, 1e12, True),
-    "dilatancy_angle_deg": Knob("material.friction_angle_deg", "dilatancy_angle_deg", True,
-                                1.0, 80.0, False),
-    "peak_friction_angle_deg": Knob("material.rolling_stiffness", "peak_friction_angle_deg",
-                                    True, 0.0, 5.0, False),
-}
-TARGET_NAMES = list(KNOBS)
-
-
-@dataclass
-class Calibration:
-    """State of one calibration run."""
-
-    values: dict
-    """Current config as a nested dict."""
-    targets: dict
-    tolerances: dict
-    budget: int
-    out: Path
-    runner: object
-    history: list = field(default_factory=list)
-    cache: dict = field(default_factory=dict)
-    """Summaries by resolved config: a parameter set is never run twice."""
-
-    def config(self, overrides: dict | None = None):
-        values = {t: dict(v) for t, v in self.values.items()}
-        for dotted, value in (overrides or {}).items():
-            table, key = dotted.split(".")
-            values[table][key] = value
-        return build_config(values)
-
-    def evaluate(self, overrides: dict) -> dict:
-        config = self.config(overrides)
-        key = config_to_toml(config)
-        if key in self.cache:
-            return self.cache[key]
-        if len(self.history) >= self.budget:
-            raise BudgetSpent()
-        index = len(self.history)
-        summary = self.runner.run(config, self.out / f"test{index:03d}")
-        self.cache[key] = summary
-        row = {"test": index, **{k: self._get(config, k) for k in
-                                 (kn.key for kn in KNOBS.values())},
-               **{name: summary[name] for name in TARGET_NAMES}}
-        self.history.append(row)
-        log.info("calibrate: test %d %s -> %s", index,
-                 {k.split(".")[1]: v for k, v in overrides.items()},
-                 {n: round(summary[n], 4) if summary[n] == summary[n] else None
-                  for n in TARGET_NAMES})
-        return summary
-
-    @staticmethod
-    def _get(config, dotted: str):
-        table, key = dotted.split(".")
-        return getattr(getattr(config, table), key)
-
-    def error(self, name: str, value: float) -> float:
-        """Signed error over tolerance (|e| <= 1 is within tolerance)."""
-        return (value - self.targets[name]) / self.tolerances[name]
-
-    def within(self, summary: dict, names) -> bool:
-        return all(abs(self.error(n, summary[n])) <= 1.0 for n in names)
-
-    def set(self, dotted: str, value) -> None:
-        table, key = dotted.split(".")
-        self.values[table][key] = value
-
-
-class BudgetSpent(RuntimeError):
-    """The test budget is used up."""
-
-
-def search(cal: Calibration, knob: Knob, start: float, current: dict | None = None) -> dict:
-    """Move ``knob`` until its target is within tolerance; returns the best summary."""
-    name = knob.target
-    x0 = start
-    f0 = cal.evaluate({knob.key: x0}) if current is None else current
-    best = (abs(cal.error(name, f0[name])), x0, f0)
-    if abs(cal.error(name, f0[name])) <= 1.0:
-        return f0
-    # bracket: step in the direction that reduces the error
-    direction = 1.0 if (f0[name] < cal.targets[name]) == knob.increasing else -1.0
-    step = 2.0 if knob.multiplicative else max(0.25 * (knob.high - knob.low) / 4, 1e-6)
-    a, fa = x0, f0[name]
-    b, fb = None, None
-    x = x0
-    for _ in range(6):
-        x = x * step ** direction if knob.multiplicative else x + direction * step
-        x = min(max(x, knob.low), knob.high)
-        summary = cal.evaluate({knob.key: x})
-        if abs(cal.error(name, summary[name])) < best[0]:
-            best = (abs(cal.error(name, summary[name])), x, summary)
-        if abs(cal.error(name, summary[name])) <= 1.0:
-            cal.set(knob.key, x)
-            return summary
-        if (summary[name] - cal.targets[name]) * (fa - cal.targets[name]) < 0:
-            b, fb = x, summary[name]
-            break
-        moved_right_way = (summary[name] - fa) * direction * (1 if knob.increasing else -1) > 0
-        if not moved_right_way:
-            log.warning("calibrate: %s did not move %s as expected between %.4g and %.4g "
-                        "(non-monotonic response, or sample noise larger than the effect)",
-                        name, "up" if direction * (1 if knob.increasing else -1) > 0 else "down",
-                        a, x)
-        a, fa = x, summary[name]
-        if x in (knob.low, knob.high):
-            break
-    if b is None:
-        log.warning("calibrate: could not bracket %s = %g with %s in [%g, %g]; keeping the "
-                    "best test", name, cal.targets[name], knob.key, knob.low, knob.high)
-        cal.set(knob.key, best[1])
-        return best[2]
-    # secant (in log space for multiplicative knobs), safeguarded by bisection
-    for _ in range(8):
-        ta, tb = (math.log(a), math.log(b)) if knob.multiplicative else (a, b)
-        t = tb - (fb - cal.targets[name]) * (tb - ta) / (fb - fa) if fb != fa else 0.5 * (ta + tb)
-        if not (min(ta, tb) < t < max(ta, tb)):
-            t = 0.5 * (ta + tb)
-        x = math.exp(t) if knob.multiplicative else t
-        summary = cal.evaluate({knob.key: x})
-        value = summary[name]
-        if abs(cal.error(name, value)) < best[0]:
-            best = (abs(cal.error(name, value)), x, summary)
-        if abs(cal.error(name, value)) <= 1.0:
-            break
-        if (value - cal.targets[name]) * (fa - cal.targets[name]) < 0:
-            b, fb = x, value
-        else:
-            a, fa = x, value
-    cal.set(knob.key, best[1])
-    return best[2]
-
-
-def calibrate(base: dict, targets: dict, tolerances: dict, budget: int, out: Path, runner,
-              loops: int = 4) -> dict:
-    """Run the procedure; returns {'config', 'summary', 'history', 'converged'}."""
-    cal = Calibration(base, targets, tolerances, budget, out, runner)
-    summary = None
-    converged = False
-    try:
-        for name in ("poisson_ratio", "young_modulus"):
-            knob = KNOBS[name]
-            summary = search(cal, knob, cal._get(cal.config(), knob.key), summary)
-        for _ in range(loops):
-            for name in ("dilatancy_angle_deg", "peak_friction_angle_deg"):
-                knob = KNOBS[name]
-                summary = search(cal, knob, cal._get(cal.config(), knob.key), summary)
-            if cal.within(summary, TARGET_NAMES):
-                converged = True
-                break
-    except BudgetSpent:
-        log.warning("calibrate: budget of %d tests spent before every value was within "
-                    "tolerance", budget)
-    if summary is not None and cal.within(summary, TARGET_NAMES):
-        converged = True
-    return {"config": cal.config(), "summary": summary, "history": cal.history,
-            "converged": converged}
-
-
-def parse_targets(items: list[str]) -> dict:
-    """``name=value`` pairs for the four targets."""
-    targets = {}
+def parse_targets(items: list[str], default_pressure: float) -> list[Target]:
+    """``NAME[@PRESSURE]=VALUE[+-TOLERANCE]`` items -> targets (ConfigError when malformed)."""
+    if not items:
+        raise ConfigError("--target: give at least one, e.g. peak_friction_angle_deg@100e3=36.2")
+    targets = []
     for item in items:
         if "=" not in item:
-            raise ConfigError(f"--target {item!r}: must be name=value")
-        name, raw = item.split("=", 1)
-        if name not in KNOBS:
-            raise ConfigError(f"--target {name!r}: must be one of {', '.join(TARGET_NAMES)}")
+            raise ConfigError(f"--target {item!r}: must be NAME[@PRESSURE]=VALUE[+-TOLERANCE]")
+        left, right = item.split("=", 1)
+        name, _, pressure_text = left.partition("@")
+        if name not in DEFAULT_TOLERANCES:
+            raise ConfigError(f"--target {item!r}: NAME must be one of "
+                              f"{', '.join(DEFAULT_TOLERANCES)}")
+        value_text, _, tolerance_text = right.partition("+-")
         try:
-            targets[name] = float(raw)
+            value = float(value_text)
+            pressure = float(pressure_text) if pressure_text else default_pressure
+            kind, default = DEFAULT_TOLERANCES[name]
+            tolerance = float(tolerance_text) if tolerance_text else (
+                default * abs(value) if kind == "relative" else default)
         except ValueError:
-            raise ConfigError(f"--target {item!r}: the value must be a number") from None
-    missing = [n for n in TARGET_NAMES if n not in targets]
-    if missing:
-        raise ConfigError(f"--target: missing {', '.join(missing)}")
+            raise ConfigError(f"--target {item!r}: VALUE, PRESSURE and TOLERANCE must be "
+                              f"numbers") from None
+        if not (math.isfinite(value) and pressure > 0 and math.isfinite(pressure)
+                and tolerance > 0 and math.isfinite(tolerance)):
+            raise ConfigError(f"--target {item!r}: needs a finite value, a pressure > 0 and a "
+                              f"tolerance > 0")
+        targets.append(Target(name, pressure, value, tolerance))
+    labels = [t.label for t in targets]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f"--target: {', '.join(labels)}: a value is given twice")
     return targets
 
 
+def parse_free(items: list[str]) -> list[FreeParameter]:
+    """``KEY=LOW:HIGH`` items (default DEFAULT_FREE) -> free parameters."""
+    free = []
+    for item in items or DEFAULT_FREE:
+        key, _, span = item.partition("=")
+        low_text, _, high_text = span.partition(":")
+        try:
+            low, high = float(low_text), float(high_text)
+        except ValueError:
+            raise ConfigError(f"--free {item!r}: must be table.key=LOW:HIGH") from None
+        if key.count(".") != 1 or not (math.isfinite(low) and math.isfinite(high) and
+                                       low < high):
+            raise ConfigError(f"--free {item!r}: must be table.key=LOW:HIGH with LOW < HIGH")
+        free.append(FreeParameter(key, low, high))
+    if len({p.key for p in free}) != len(free):
+        raise ConfigError("--free: a key is given twice")
+    return free
+
+
+def _features(u: np.ndarray, quadratic: bool) -> np.ndarray:
+    """Design matrix of the response surface: 1, u_i and, if quadratic, u_i u_j (i <= j)."""
+    columns = [np.ones(len(u))] + [u[:, i] for i in range(u.shape[1])]
+    if quadratic:
+        d = u.shape[1]
+        columns += [u[:, i] * u[:, j] for i in range(d) for j in range(i, d)]
+    return np.stack(columns, axis=1)
+
+
+def fit_surface(u: np.ndarray, f: np.ndarray, weights: np.ndarray):
+    """Weighted least-squares response surface of the values ``f`` at points ``u``; returns a
+    function of points. Quadratic once there are twice as many points as quadratic terms."""
+    d = u.shape[1]
+    quadratic = len(u) >= 2 * (1 + d + d * (d + 1) // 2)
+    a = _features(u, quadratic)
+    w = np.sqrt(weights)
+    coef = np.linalg.lstsq(a * w[:, None], f * w, rcond=None)[0]
+    return lambda points: _features(np.atleast_2d(points), quadratic) @ coef
+
+
+class Search:
+    """The sequential design: finished parameter sets in, next parameter sets out.
+
+    Args:
+        targets: the values to fit.
+        dimensions: number of free parameters.
+        batch: parameter sets proposed per round (the rank groups).
+    """
+
+    def __init__(self, targets: list[Target], dimensions: int, batch: int = 1):
+        self.targets = targets
+        self.d = dimensions
+        self.batch = batch
+        self.radius = 0.25
+        self.points: list[np.ndarray] = []
+        self.values: list[np.ndarray] = []
+        self.best_score = math.inf
+        self.rng = np.random.default_rng(12345)
+
+    def initial(self) -> list[np.ndarray]:
+        """The first design: the centre and a quarter-range step along each axis."""
+        centre = np.full(self.d, 0.5)
+        return [centre] + [centre + 0.25 * np.eye(self.d)[i] for i in range(self.d)]
+
+    def errors(self, values: np.ndarray) -> np.ndarray:
+        """(f_k - t_k) / tol_k of one set's values."""
+        return np.array([(v - t.value) / t.tolerance for v, t in zip(values, self.targets)])
+
+    def score(self, values: np.ndarray) -> float:
+        """S of one set's values (inf when a value is undefined)."""
+        e = self.errors(values)
+        return float(np.sum(e * e)) if np.all(np.isfinite(e)) else math.inf
+
+    def add(self, points: list[np.ndarray], values: list[np.ndarray]) -> None:
+        """Account a finished round; adapt the trust radius."""
+        self.points += points
+        self.values += values
+        best = min(self.score(v) for v in values)
+        if self.best_score < math.inf:
+            self.radius = min(0.5, 2 * self.radius) if best < self.best_score else (
+                0.5 * self.radius)
+        self.best_score = min(self.best_score, best)
+
+    def best(self) -> int:
+        return int(np.argmin([self.score(v) for v in self.values]))
+
+    def converged(self) -> bool:
+        return any(np.all(np.abs(self.errors(v)) <= 1.0) for v in self.values)
+
+    def stalled(self) -> bool:
+        return self.radius < MIN_RADIUS
+
+    def propose(self) -> list[np.ndarray]:
+        """The next round's parameter sets (unit coordinates)."""
+        u = np.array(self.points)
+        scores = np.array([self.score(v) for v in self.values])
+        usable = np.isfinite(scores)
+        centre = u[self.best()]
+        distance = np.max(np.abs(u - centre), axis=1)
+        weights = 1.0 / (1.0 + (distance / self.radius) ** 2)
+        f = np.array(self.values)
+        models = [fit_surface(u[usable], f[usable, k], weights[usable])
+                  for k in range(len(self.targets))]
+        lo = np.clip(centre - self.radius, 0.0, 1.0)
+        hi = np.clip(centre + self.radius, 0.0, 1.0)
+        candidates = np.vstack([centre, lo + self.rng.random((CANDIDATES, self.d)) * (hi - lo)])
+        predicted = np.stack([m(candidates) for m in models], axis=1)
+        tol = np.array([t.tolerance for t in self.targets])
+        goal = np.array([t.value for t in self.targets])
+        model_score = np.sum(((predicted - goal) / tol) ** 2, axis=1)
+        chosen: list[np.ndarray] = []
+        for index in np.argsort(model_score, kind="stable"):
+            x = candidates[index]
+            far = all(np.max(np.abs(x - c)) >= 0.5 * self.radius for c in chosen)
+            new = np.min(np.max(np.abs(u - x), axis=1)) > 1e-9
+            if far and new:
+                chosen.append(x)
+            if len(chosen) == self.batch:
+                break
+        if not chosen:  # the model's best is a finished set: shrink and look closer
+            self.radius *= 0.5
+        return chosen
+
+
+def calibrate(targets: list[Target], free: list[FreeParameter], budget: int, evaluate,
+              batch: int = 1) -> dict:
+    """Run the search. ``evaluate(sets)`` runs the tests of a list of parameter-set dicts
+    {key: value} and returns, per set, {target label: value}. Returns {'best', 'values',
+    'history', 'converged', 'tests', 'reason'}."""
+    pressures = sorted({t.pressure for t in targets})
+    per_set = len(pressures)
+    search = Search(targets, len(free), batch)
+    history = []
+    tests = 0
+    proposal = search.initial()
+    reason = "budget"
+    while True:
+        proposal = proposal[:(budget - tests) // per_set]
+        if not proposal:
+            break
+        sets = [{p.key: p.value(float(x)) for p, x in zip(free, point)} for point in proposal]
+        results = evaluate(sets)
+        tests += per_set * len(sets)
+        values = [np.array([r[t.label] for t in targets], dtype=float) for r in results]
+        search.add(proposal, values)
+        for params, v in zip(sets, values):
+            history.append({**params, **{t.label: float(x) for t, x in zip(targets, v)},
+                            "score": search.score(v)})
+            log.info("calibrate: %s -> %s (S = %.3g, rho %.3g)",
+                     {k.split(".")[1]: round(x, 5) for k, x in params.items()},
+                     {t.label: round(float(x), 3) for t, x in zip(targets, v)},
+                     search.score(v), search.radius)
+        if search.converged():
+            reason = "converged"
+            break
+        proposal = []
+        while not proposal and not search.stalled():
+            proposal = search.propose()
+        if search.stalled():
+            reason = "stalled"
+            break
+    best = search.best() if history else None
+    return {"best": history[best] if best is not None else None, "history": history,
+            "converged": reason == "converged", "tests": tests, "reason": reason,
+            "values": None if best is None else {k: v for k, v in history[best].items()
+                                                  if k in {p.key for p in free}}}
+
+
+def test_name(params: dict, pressure: float) -> str:
+    """Directory name of one test: the free values (6 significant digits) and the pressure."""
+    text = ",".join(f"{k.split('.')[1]}={v:.6g}" for k, v in params.items())
+    return f"{text},p={pressure:g}"
+
+
 def write_history(path: Path, history: list[dict]) -> None:
+    """calibration.csv: one row per parameter set (free values, target values, S)."""
     if not history:
         return
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(history[0]))
         writer.writeheader()
         writer.writerows(history)
-

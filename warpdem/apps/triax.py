@@ -2,18 +2,19 @@
 
 Phases, each with its stop criterion (logged when it ends):
 0 generate     random loose cloud (or an imported packing, box fitted around it);
-1 expand       walls fixed, friction phi_gen, no rolling; radii multiplied every step by
-               m = 1 + (sigma_goal - sigma_mean) / sigma_goal (m_max - 1), m_max switched once to
-               the final value when the goal is first reached; ends when |sigma_mean - goal| <=
-               tol goal and the unbalanced force < limit (target 'stress'), or when the porosity
-               reaches the goal (target 'porosity');
+1 expand       walls fixed, friction phi_gen, no rolling; radii multiplied every
+               growth_interval steps by the rule of warpdem/apps/expansion.py (fast growth below
+               half the goal stress, slow above, chosen afresh each update); ends when
+               |sigma_mean - goal| <= tol goal and the unbalanced force < limit (target
+               'stress'), or when the porosity reaches the goal and the sample settled;
 2 consolidate  all six walls servo-controlled to sigma_r; with prepare.target_porosity > 0 the
                friction is lowered 1 % per check while the porosity is above it (YADE's
                triax-tutorial densification); ends when every face is within tol of sigma_r,
                the unbalanced force < limit and the porosity reached (if set); then
                friction -> phi, rolling on;
-3 shear        axial walls at constant true strain rate (in for compression, out for extension),
-               lateral walls servo-held at sigma_r; ends at the target |axial strain|.
+3 shear        axial walls at a true strain rate (in for compression, out for extension) that
+               starts from rest and reaches the target with test.rate_ramp_steps as time
+               constant; lateral walls servo-held at sigma_r; ends at the target |axial strain|.
 The same code runs on any communicator: all decisions use exact or pid-ordered global sums.
 """
 
@@ -27,8 +28,10 @@ import numpy as np
 from mpi4py import MPI
 
 from warpdem.analysis import PHASE_NAMES, analyze, chang_model, dimensionless_numbers
-from warpdem.config import Config
+from warpdem.apps.expansion import ExpansionControl
+from warpdem.config import Config, ConfigError
 from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
+from warpdem.porosity import interior_porosity
 from warpdem.simulation import Simulation, UnstableError
 from warpdem.walls.servo import WallServo
 
@@ -36,8 +39,53 @@ log = logging.getLogger(__name__)
 
 GENERATE, EXPAND, CONSOLIDATE, SHEAR, FINISHED = range(5)
 
+INTERIOR_MARGIN_DIAMETERS = 2.0
+"""Distance from the walls, in mean diameters, of the box whose porosity is
+``porosity_interior`` [-]."""
 MIN_DENSIFY_FRICTION_DEG = 0.01
 """Densification gives up once the friction is below this and the sample has settled."""
+
+
+MIN_SPHERES = 100
+"""Fewest spheres of a triaxial test: below this the box edge is under about five mean
+diameters, so nothing of the sample lies two diameters from every wall (the interior box of
+``porosity_interior`` is empty) and each wall stress rests on a handful of contacts."""
+MAX_INERTIAL_NUMBER = 1e-2
+"""Largest planned inertial number accepted without test.allow_dynamic: ten times the
+paper's quasi-static limit (its Figure 4)."""
+
+
+def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
+    """ConfigError for a test that cannot give usable values, before anything runs: too few
+    spheres, too many planned shear steps, or a dynamic inertial number. ``radii``: those of
+    an imported packing [m] (None: the configured size distribution)."""
+    s, t, m = config.sample, config.test, config.material
+    if radii is not None:
+        count, r_min, r_mean = len(radii), float(radii.min()), float(radii.mean())
+        where = f"sample.packing_file = {s.packing_file!r}"
+    elif s.gradation:
+        table = np.asarray(s.gradation, dtype=np.float64)
+        count, r_min = s.particles, 0.5 * float(table[0, 0])
+        r_mean = 0.5 * float(np.interp(50.0, table[:, 1], table[:, 0]))
+        where = f"sample.particles = {s.particles}"
+    else:
+        count, r_min = s.particles, s.radius_mean * (1.0 - s.radius_spread)
+        r_mean = s.radius_mean
+        where = f"sample.particles = {s.particles}"
+    if count < MIN_SPHERES:
+        raise ConfigError(f"{where}: a triaxial test needs at least {MIN_SPHERES} spheres "
+                          f"(with fewer, no sphere lies two diameters from every wall)")
+    dt = config.run.dt_factor * r_min * math.sqrt(m.density / m.young_modulus)
+    steps = t.axial_strain / (t.strain_rate * dt)
+    if steps > t.max_steps:
+        raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: plans {steps:.3g} shear steps "
+                          f"(dt {dt:.3g} s), more than test.max_steps = {t.max_steps}: raise "
+                          f"test.strain_rate, lower test.axial_strain or raise test.max_steps")
+    inertial = t.strain_rate * r_mean * math.sqrt(m.density / t.confining_pressure)
+    if inertial > MAX_INERTIAL_NUMBER and not t.allow_dynamic:
+        raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: inertial number "
+                          f"{inertial:.3g} > {MAX_INERTIAL_NUMBER:g}, a dynamic test, not a "
+                          f"quasi-static one: lower the rate or set test.allow_dynamic = true")
 
 
 class PhaseBudgetError(RuntimeError):
@@ -84,13 +132,13 @@ class Triaxial:
         self.next_frame = 0
         self.loop: dict = {}
         self.checkpoints = None
-        self.shear_timed_steps = 0
+        self.timing = {"wall_time_s": 0.0, "shear_steps": 0, "shear_seconds": 0.0}
+        """Totals of the earlier segments of this run (restored from its checkpoint)."""
+        self._shear_from: tuple[int, float] | None = None
         self.recorder = Recorder()
         self.phase = GENERATE
         self.sim: Simulation | None = None
         self.start_time = time.perf_counter()
-        self.shear_start_step = 0
-        self.shear_start_time = 0.0
         self.info: dict = {}
         self.imported = False
         self._last_step, self._last_time = 0, time.perf_counter()
@@ -216,47 +264,44 @@ class Triaxial:
             raise PhaseBudgetError(f"{name} did not reach its goal in prepare.max_steps = "
                                    f"{self.config.prepare.max_steps} steps")
 
+    def expansion_control(self) -> ExpansionControl:
+        """The radius growth rule of phase 1 from the config (warpdem/apps/expansion.py)."""
+        p = self.config.prepare
+        by_stress = p.expand_target == "stress"
+        goal = (p.expand_stress or self.config.test.confining_pressure) if by_stress else 0.0
+        return ExpansionControl(goal_stress=goal,
+                                goal_porosity=0.0 if by_stress else p.expand_porosity,
+                                fast=p.max_multiplier, slow=p.final_max_multiplier,
+                                slow_fraction=p.slow_stress_fraction)
+
     def expand(self, resume: bool = False) -> None:
         """Phase 1: radius expansion with fixed walls."""
         c = self.config
         sim = self.sim
-        goal = c.prepare.expand_stress or c.test.confining_pressure
-        by_porosity = c.prepare.expand_target == "porosity"
+        control = self.expansion_control()
         if not resume:
             self.phase = EXPAND
             sim.walls.fix()
-            self.loop = {"start": sim.step_count, "m_max": c.prepare.max_multiplier,
-                         "switched": False, "porosity": 1.0}
+            self.loop = {"start": sim.step_count, "porosity": 1.0}
         loop = self.loop
         check = c.prepare.check_interval
+        growth = c.prepare.growth_interval
         while True:
             self._phase_budget("expand")
             for _ in range(check):
-                if by_porosity:
-                    factor = loop["m_max"] if loop["porosity"] > c.prepare.expand_porosity else 1.0
-                else:
-                    sigma = float(np.mean(self.stresses()))
-                    factor = 1.0 + (goal - sigma) / goal * (loop["m_max"] - 1.0)
-                    if not loop["switched"] and sigma >= goal:
-                        loop["switched"] = True
-                        loop["m_max"] = c.prepare.final_max_multiplier
-                        log.info("expand: goal %.4g Pa first reached at step %d, m_max -> %g",
-                                 goal, sim.step_count, loop["m_max"])
-                if factor != 1.0:
-                    sim.scale_radii(factor)
+                if (sim.step_count - loop["start"]) % growth == 0:
+                    factor = control.multiplier(float(np.mean(self.stresses())),
+                                                loop["porosity"])
+                    if factor != 1.0:
+                        sim.scale_radii(factor)
                 sim.step()
             d = self.record()
             loop["porosity"] = d["porosity"]
             sigma = float(np.mean(self.stresses()))
             if (sim.step_count - loop["start"]) % c.run.progress_interval < check:
                 self._progress("expand", f"n {d['porosity']:.4f} unb {d['unbalanced_force']:.3g}")
-            if by_porosity:
-                done = d["porosity"] <= c.prepare.expand_porosity and \
-                    d["unbalanced_force"] < c.servo.unbalanced_limit
-            else:
-                done = abs(sigma - goal) <= c.servo.stress_tolerance * goal and \
-                    d["unbalanced_force"] < c.servo.unbalanced_limit
-            if done:
+            if control.reached(sigma, d["porosity"], c.servo.stress_tolerance) and \
+                    d["unbalanced_force"] < c.servo.unbalanced_limit:
                 break
             self.after_record()
         self._set_dt()
@@ -307,26 +352,37 @@ class Triaxial:
         sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
                         m.rolling_plastic_coefficient, m.twisting_stiffness)
         self.info["porosity_initial"] = d["porosity"]
+        self.info["porosity_interior"] = self.interior_porosity(d["radius_mean"])
         self.info["coordination_number_initial"] = d["coordination_number"]
         self.info["radius_mean"] = d["radius_mean"]
         self.info["box_initial"] = [float(v) for v in sim.walls.lengths]
         self._end_line()
         log.info("consolidate: done at step %d: max face error %.3g, unbalanced %.3g, porosity "
-                 "%.4f, coordination %.2f; friction -> %g deg, rolling alpha_r -> %g",
-                 sim.step_count, error, d["unbalanced_force"], d["porosity"],
-                 d["coordination_number"], m.friction_angle_deg, m.rolling_stiffness)
+                 "%.4f (interior %.4f), coordination %.2f; friction -> %g deg, rolling "
+                 "alpha_r -> %g", sim.step_count, error, d["unbalanced_force"], d["porosity"],
+                 self.info["porosity_interior"], d["coordination_number"],
+                 m.friction_angle_deg, m.rolling_stiffness)
+
+    def interior_porosity(self, radius_mean: float) -> float:
+        """Porosity inside the box shrunk by INTERIOR_MARGIN_DIAMETERS mean diameters on every
+        side (collective; warpdem/porosity.py)."""
+        spheres = self.sim.gather(["position", "radius"])
+        margin = INTERIOR_MARGIN_DIAMETERS * 2.0 * radius_mean
+        return interior_porosity(spheres["position"], spheres["radius"], self.sim.walls.lower,
+                                 self.sim.walls.upper, margin)
 
     def shear(self, resume: bool = False) -> None:
         """Phase 3: constant-strain-rate compression or extension, lateral walls at sigma_r."""
         c = self.config
         sim = self.sim
         target = c.test.axial_strain
-        steps_total = int(math.ceil(target / (c.test.strain_rate * sim.dt)))
+        steps_total = int(math.ceil(target / (c.test.strain_rate * sim.dt)
+                                    + c.test.rate_ramp_steps))
         if not resume:
             self.phase = SHEAR
             rate = c.test.strain_rate if c.test.mode == "compression" else -c.test.strain_rate
             sim.walls.set_stress((0, 1), c.test.confining_pressure)
-            sim.walls.set_strain_rate(2, rate)
+            sim.walls.set_strain_rate(2, rate, c.test.rate_ramp_steps)
             interval = max(1, min(c.output.record_interval,
                                   int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
             self.loop = {"start": sim.step_count, "length0": float(sim.walls.lengths[2]),
@@ -337,9 +393,8 @@ class Triaxial:
             log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
                      c.test.mode, c.test.strain_rate, target, steps_total, interval)
         loop = self.loop
-        self.shear_start_step = loop["start"]
-        self.shear_start_time = time.perf_counter()
         timed_from = sim.step_count
+        self._shear_from = (timed_from, time.perf_counter())
         while True:
             sim.step(loop["interval"])
             strain = abs(math.log(loop["length0"] / float(sim.walls.lengths[2])))
@@ -347,13 +402,15 @@ class Triaxial:
             if sim.step_count >= loop["next_progress"]:
                 loop["next_progress"] += c.run.progress_interval
                 done = sim.step_count - loop["start"]
-                elapsed = time.perf_counter() - self.shear_start_time
+                elapsed = time.perf_counter() - self._shear_from[1]
                 left = elapsed / max(sim.step_count - timed_from, 1) * max(steps_total - done, 0)
                 self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
             if strain >= target:
                 break
             self.after_record()
-        self.shear_timed_steps = sim.step_count - timed_from
+        self.timing = self.totals()
+        self.start_time = time.perf_counter()
+        self._shear_from = None
         self.frame(force=True)
         self._end_line()
         log.info("shear: done at step %d, axial strain %.4f", sim.step_count, strain)
@@ -377,7 +434,8 @@ class Triaxial:
         """All phases (or the rest of them after ``restore``); returns the summary."""
         phases = [(EXPAND, self.expand), (CONSOLIDATE, self.consolidate), (SHEAR, self.shear)]
         if not resume:
-            self.generate()
+            if self.sim is None:
+                self.generate()
             if self.imported:
                 phases = phases[1:]
         for phase, body in phases:
@@ -387,14 +445,27 @@ class Triaxial:
         self.phase = FINISHED
         return self.summary()
 
+    def totals(self) -> dict:
+        """Wall time [s] of the whole run and the shear's steps and seconds, over all its
+        segments (earlier ones from the checkpoint) up to now."""
+        now = time.perf_counter()
+        steps, seconds = 0, 0.0
+        if self._shear_from is not None:
+            steps = self.sim.step_count - self._shear_from[0]
+            seconds = now - self._shear_from[1]
+        return {"wall_time_s": self.timing["wall_time_s"] + now - self.start_time,
+                "shear_steps": self.timing["shear_steps"] + steps,
+                "shear_seconds": self.timing["shear_seconds"] + seconds}
+
     def summary(self) -> dict:
         c = self.config
         sim = self.sim
         series = self.recorder.series()
         values = analyze(series, c.test.mode)
-        wall_time = time.perf_counter() - self.start_time
-        shear_time = time.perf_counter() - self.shear_start_time
-        shear_steps = self.shear_timed_steps
+        totals = self.totals()
+        wall_time = totals["wall_time_s"]
+        shear_time = totals["shear_seconds"]
+        shear_steps = totals["shear_steps"]
         n = sim.global_count()
         r_mean = self.info["radius_mean"]
         box = np.asarray(self.info["box_initial"])
@@ -407,6 +478,7 @@ class Triaxial:
             "mode": c.test.mode, "confining_pressure": c.test.confining_pressure,
             "particles": n, "ranks": self.comm.size, "steps": sim.step_count,
             "wall_time_s": wall_time, "porosity_initial": self.info["porosity_initial"],
+            "porosity_interior": self.info["porosity_interior"],
             **values,
             "inertial_number": numbers["inertial_number"],
             "stiffness_number": numbers["stiffness_number"],
@@ -436,6 +508,7 @@ def print_table(summary: dict, stream=sys.stdout) -> None:
         ("peak friction angle phi_m", summary["peak_friction_angle_deg"], "deg"),
         ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg"),
         ("initial porosity", summary["porosity_initial"], ""),
+        ("interior porosity", summary["porosity_interior"], ""),
         ("Chang E / nu", summary["chang_young_modulus"] / 1e6, f"MPa / "
          f"{summary['chang_poisson_ratio']:.3f}"),
         ("inertial number I", summary["inertial_number"], ""),

@@ -10,6 +10,11 @@ its contacts and A its current area (compression positive):
     T = (1 - stress_damping) delta + memory T_prev,    wall moves inward by T (speed T / dt).
 With no contact (K = 0) the wall moves inward at v_max. The inputs F and K are exact sums, so
 the servo takes the same decisions on any number of ranks.
+
+Strain-rate walls start from rest; each step their rate approaches the target by
+    rate += (target - rate) / ramp_steps
+(YADE TriaxialStressController's strainDamping = 1 - 1 / ramp_steps; 0 = the target at once),
+so a shear starts without the jump of a wall set to full speed at once.
 """
 
 import enum
@@ -26,7 +31,8 @@ class AxisControl(enum.IntEnum):
     STRESS = 2
     """Each wall servo-controlled to the goal stress."""
     STRAIN_RATE = 3
-    """Both walls move at a constant true strain rate (positive = compression)."""
+    """Both walls move at a true strain rate (positive = compression) that approaches its
+    target exponentially from rest (ramp_steps, YADE's strainDamping)."""
 
 
 class WallServo:
@@ -50,6 +56,11 @@ class WallServo:
         self.control = [AxisControl.FIXED] * 3
         self.goal = np.zeros(3)
         self.strain_rate = np.zeros(3)
+        """Target true strain rates of STRAIN_RATE axes [1/s]."""
+        self.current_rate = np.zeros(3)
+        """Strain rates of the last step, on their way to the targets [1/s]."""
+        self.ramp_steps = np.zeros(3)
+        """Time constants of the rate ramps [steps]; 0 = no ramp."""
         self.previous = np.zeros(6)
         self.velocity = np.zeros(6)
         """Inward wall speeds of the last step [m/s]."""
@@ -74,10 +85,13 @@ class WallServo:
             self.control[axis] = AxisControl.STRESS
             self.goal[axis] = goal
 
-    def set_strain_rate(self, axis: int, rate: float) -> None:
-        """Move both walls of ``axis`` at true strain rate ``rate`` [1/s] (positive shortens)."""
+    def set_strain_rate(self, axis: int, rate: float, ramp_steps: float = 0.0) -> None:
+        """Move both walls of ``axis`` at true strain rate ``rate`` [1/s] (positive shortens),
+        reached from rest with the time constant ``ramp_steps`` [steps] (0 = at once)."""
         self.control[axis] = AxisControl.STRAIN_RATE
         self.strain_rate[axis] = rate
+        self.ramp_steps[axis] = ramp_steps
+        self.current_rate[axis] = 0.0 if ramp_steps > 0 else rate
 
     def fix(self, axes=(0, 1, 2)) -> None:
         """Stop the walls of ``axes``."""
@@ -94,8 +108,11 @@ class WallServo:
         for axis in range(3):
             mode = self.control[axis]
             if mode == AxisControl.STRAIN_RATE:
+                if self.ramp_steps[axis] > 0:
+                    self.current_rate[axis] += ((self.strain_rate[axis] - self.current_rate[axis])
+                                                / self.ramp_steps[axis])
                 # d ln L = -rate dt, shared between the two walls
-                shift = 0.5 * lengths[axis] * (1.0 - np.exp(-self.strain_rate[axis] * dt))
+                shift = 0.5 * lengths[axis] * (1.0 - np.exp(-self.current_rate[axis] * dt))
                 inward[2 * axis] = inward[2 * axis + 1] = shift
             elif mode == AxisControl.STRESS:
                 for w in (2 * axis, 2 * axis + 1):
@@ -116,4 +133,5 @@ class WallServo:
         return {"lower": self.lower.copy(), "upper": self.upper.copy(),
                 "previous": self.previous.copy(), "goal": self.goal.copy(),
                 "strain_rate": self.strain_rate.copy(),
+                "current_rate": self.current_rate.copy(), "ramp_steps": self.ramp_steps.copy(),
                 "control": np.array([int(c) for c in self.control])}

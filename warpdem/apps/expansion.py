@@ -1,0 +1,67 @@
+"""Radius expansion control (phase 1 of the triaxial apparatus, docs/triaxial.md).
+
+The procedure of YADE's TriaxialStressController with internalCompaction, as the reference run
+of the paper's preparation used it: every ``growth_interval`` steps every radius is multiplied
+by
+
+    m = 1 + (sigma_goal - p) / sigma_goal * (m_rate - 1),
+
+p the mean wall stress of the last step, with the growth rate chosen afresh at every update
+from the current stress, never latched:
+
+    m_rate = fast multiplier  while p <  slow_fraction * sigma_goal,
+    m_rate = slow multiplier  while p >= slow_fraction * sigma_goal.
+
+Far from the goal the cloud grows quickly; near it slowly enough for the packing to settle at
+each increment; above the goal m < 1 shrinks the radii back. A collision transient that lifts
+p above the switch slows one update only (YADE's own engine latches the slow rate for good on
+the first reading above the goal: in a loose cloud that is a collision spike, and the sample
+comes out much looser). The phase ends when |p - sigma_goal| <= tolerance sigma_goal and the
+unbalanced force is below its limit, checked every check_interval steps; ``prepare.max_steps``
+bounds it.
+
+The fast rate sets the porosity: the faster the cloud grows into its jammed state, the more
+it is agitated and compacted on the way (docs/validation.md measures the porosity against it).
+The wall stress of a growing cloud includes a collision pressure that grows with the rate; in
+a small sample at a low goal it can reach half the goal before any contact network exists,
+and the expansion then hovers without jamming (the tiny preset expands to sigma_r for this
+reason).
+
+With a porosity goal the radii grow by the fast multiplier while the porosity is above the
+goal and stop growing once it is reached; the phase ends when the sample has settled.
+"""
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class ExpansionControl:
+    """Radius multiplier of one growth update.
+
+    Args:
+        goal_stress: sigma_goal [Pa] (stress goal) or 0 for a porosity goal.
+        goal_porosity: porosity that ends growth [-] (porosity goal) or 0.
+        fast: multiplier per update far from the goal [-] (> 1).
+        slow: multiplier per update near the goal [-] (in (1, fast]).
+        slow_fraction: share of sigma_goal at and above which the slow rate applies [-].
+    """
+
+    goal_stress: float
+    goal_porosity: float
+    fast: float
+    slow: float
+    slow_fraction: float
+
+    def multiplier(self, mean_stress: float, porosity: float) -> float:
+        """Radius factor of the next update from the last step's mean wall stress [Pa] and
+        the last recorded porosity [-]."""
+        if self.goal_stress == 0.0:
+            return self.fast if porosity > self.goal_porosity else 1.0
+        rate = self.fast if mean_stress < self.slow_fraction * self.goal_stress else self.slow
+        return 1.0 + (self.goal_stress - mean_stress) / self.goal_stress * (rate - 1.0)
+
+    def reached(self, mean_stress: float, porosity: float, tolerance: float) -> bool:
+        """Whether the goal is met (the caller checks the unbalanced force)."""
+        if self.goal_stress == 0.0:
+            return porosity <= self.goal_porosity
+        return abs(mean_stress - self.goal_stress) <= tolerance * self.goal_stress
