@@ -489,7 +489,7 @@ class Triaxial:
             "young_modulus_over_y": values["young_modulus"] / c.material.young_modulus,
             "dt": sim.dt,
         }
-        if numbers["inertial_number"] > 1e-3:
+        if numbers["inertial_number"] > 1e-3 and self.comm.rank == 0:
             log.warning("inertial number %.3g > 1e-3: the test is not quasi-static "
                         "(paper Figure 4)", numbers["inertial_number"])
         return summary
