@@ -124,19 +124,22 @@ def test_targets_and_free_parameters_are_validated():
 
 
 def test_calibrate_runs_end_to_end(tmp_path):
-    """Run the command on real tiny tests at two pressures with the smallest budget; write the
-    table and the settings; a second run resumes from the finished tests."""
+    """Run the command on real tiny tests at two pressures, the first design and one more
+    round; prepare one sample per pressure for all rounds (phi and alpha_r act after
+    consolidation); write the table and the settings; a second run resumes from the finished
+    tests."""
     command = [sys.executable, "-m", "warpdem", "calibrate", "--preset", "tiny", "--set",
-               "test.axial_strain=0.02", "--target", "peak_friction_angle_deg@100e3=40",
-               "--target", "dilatancy_angle_deg@200e3=5", "--budget", "6",
+               "test.axial_strain=0.02", "--target", "peak_friction_angle_deg@100e3=60",
+               "--target", "dilatancy_angle_deg@200e3=30", "--budget", "8",
                "--output-dir", str(tmp_path)]
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
-    assert result.returncode in (0, 4), result.stderr[-2000:]
-    assert "after 6 tests" in result.stdout
+    assert result.returncode == 4, result.stderr[-2000:]  # 60 / 30 deg: out of reach
+    assert "after 8 tests" in result.stdout
+    assert result.stderr.count("sample prepared") == 2
     rows = (tmp_path / "calibration.csv").read_text().splitlines()
-    assert len(rows) == 4  # header and three parameter sets
+    assert len(rows) == 5  # header and four parameter sets
     config = load_config(tmp_path / "calibrated.toml")
     assert 10 <= config.material.friction_angle_deg <= 40
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert again.returncode == result.returncode
-    assert again.stderr.count("done already, skipped") == 6
+    assert again.stderr.count("done already, skipped") == 8

@@ -288,6 +288,7 @@ def _calibrate(args, comm) -> int:
             check_plan(config, _check_packing(config))
     _init_warp(base.run.device, args.verbose)
     out = Path(args.output_dir)
+    runner = sweep.group_runner(comm, size)  # prepared samples kept across the rounds
 
     def evaluate(sets: list[dict]) -> list[dict]:
         tests = []
@@ -295,11 +296,13 @@ def _calibrate(args, comm) -> int:
             for p, config in zip(pressures, configs(params)):
                 tests.append({"name": calibrate.test_name(params, p), "values": {},
                               "config": config})
-        rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests", size)}
+        rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests", size,
+                                                            runner)}
         return [{t.label: rows[calibrate.test_name(params, t.pressure)].get(t.name, math.nan)
                  for t in targets} for params in sets]
 
     result = calibrate.calibrate(targets, free, args.budget, evaluate, comm.size // size)
+    runner.comm.Free()
     if comm.rank == 0 and result["best"] is not None:
         calibrate.write_history(out / "calibration.csv", result["history"])
         best = load_config(args.config, args.preset, args.set + [

@@ -139,15 +139,26 @@ class TestRunner:
         return summary
 
 
-def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> list[dict]:
-    """Run (or skip) every test; returns the table rows on every rank of ``comm``."""
+def group_runner(comm, size: int) -> "TestRunner":
+    """A TestRunner on this rank's group of ``size`` ranks (collective; the caller frees
+    ``runner.comm`` when done)."""
+    return TestRunner(comm.Split(comm.rank // size, comm.rank))
+
+
+def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
+              runner: "TestRunner | None" = None) -> list[dict]:
+    """Run (or skip) every test; returns the table rows on every rank of ``comm``. A
+    ``runner`` from ``group_runner`` keeps its prepared samples across calls (calibrate's
+    rounds); without one, the groups and their runner live for this call only."""
     size = group_size or comm.size
     if comm.size % size:
         raise ConfigError(f"--group-size {size}: must divide the {comm.size} ranks")
     groups = comm.size // size
     color = comm.rank // size
-    group = comm.Split(color, comm.rank)
-    runner = TestRunner(group)
+    own = runner is None
+    if own:
+        runner = group_runner(comm, size)
+    group = runner.comm
     rows = []
     for index, test in enumerate(tests):
         directory = out / test["name"]
@@ -164,7 +175,8 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None) -> lis
         log.info("sweep: %s: phi_m %.2f deg, psi %.2f deg", test["name"],
                  summary["peak_friction_angle_deg"], summary["dilatancy_angle_deg"])
         rows.append({"name": test["name"], **test["values"], **summary})
-    group.Free()
+    if own:
+        group.Free()
     every = comm.allgather(rows if (comm.rank % size) == 0 else [])
     merged = {row["name"]: row for part in every for row in part}
     comm.Barrier()
