@@ -335,7 +335,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 """Named starting points: 'paper' = Table 1 of the paper (Chende sand, 10,000 particles);
 'quick' = 2,000 particles at an inertial number near 1e-3 (minutes on 2 cores); 'tiny' = a few
 hundred particles for tests, expanded straight to sigma_r (a 300-sphere cloud's collision
-pressure is of the order of 10 kPa, so a 10 kPa goal cannot tell it from a jam)."""
+pressure is of the order of 10 kPa, so at a 10 kPa goal its expansion hovers without
+jamming: warpdem/apps/expansion.py)."""
 
 
 def _hint(word: str, options: list[str]) -> str:

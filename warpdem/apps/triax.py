@@ -393,8 +393,7 @@ class Triaxial:
             log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
                      c.test.mode, c.test.strain_rate, target, steps_total, interval)
         loop = self.loop
-        timed_from = sim.step_count
-        self._shear_from = (timed_from, time.perf_counter())
+        self._shear_from = (sim.step_count, time.perf_counter())
         while True:
             sim.step(loop["interval"])
             strain = abs(math.log(loop["length0"] / float(sim.walls.lengths[2])))
@@ -403,7 +402,8 @@ class Triaxial:
                 loop["next_progress"] += c.run.progress_interval
                 done = sim.step_count - loop["start"]
                 elapsed = time.perf_counter() - self._shear_from[1]
-                left = elapsed / max(sim.step_count - timed_from, 1) * max(steps_total - done, 0)
+                timed = sim.step_count - self._shear_from[0]
+                left = elapsed / max(timed, 1) * max(steps_total - done, 0)
                 self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
             if strain >= target:
                 break

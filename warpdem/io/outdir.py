@@ -39,27 +39,23 @@ def new_run_id() -> str:
 
 def _leftovers(directory: Path) -> list[str]:
     """Names in ``directory`` that a run writes, including unfinished temporary files."""
-    names = []
-    for entry in sorted(directory.iterdir()):
-        base = entry.name[: -len(TEMPORARY_SUFFIX)] if entry.name.endswith(
-            TEMPORARY_SUFFIX) else entry.name
-        if base in RUN_FILES:
-            names.append(entry.name)
-    return names
+    return [entry.name for entry in sorted(directory.iterdir())
+            if entry.name.removesuffix(TEMPORARY_SUFFIX) in RUN_FILES]
 
 
-def _probe(directory: Path) -> None:
-    """Create (if missing) and write-test ``directory``; ConfigError naming the problem."""
+def _probe(directory: Path, flag: str = "--output-dir") -> None:
+    """Create (if missing) and write-test ``directory``; ConfigError naming ``flag``, the path
+    and the problem."""
     text = str(directory)
     if directory.exists() and not directory.is_dir():
-        raise ConfigError(f"--output-dir {text!r}: exists and is not a directory")
+        raise ConfigError(f"{flag} {text!r}: exists and is not a directory")
     try:
         directory.mkdir(parents=True, exist_ok=True)
         probe = directory / PROBE
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as error:
-        raise ConfigError(f"--output-dir {text!r}: not writable ({error.strerror or error})"
+        raise ConfigError(f"{flag} {text!r}: not writable ({error.strerror or error})"
                           ) from None
 
 
@@ -91,7 +87,7 @@ def check_resume(directory: Path, checkpoint: dict) -> None:
     from warpdem.io.results import read_attrs
 
     text = str(directory)
-    _probe(directory)
+    _probe(directory, "--resume")
     want_hash = checkpoint["config_hash"]
     config_path = directory / "config.toml"
     if not config_path.is_file():
@@ -107,7 +103,7 @@ def check_resume(directory: Path, checkpoint: dict) -> None:
             raise ConfigError(f"--resume {text!r}: results.h5 belongs to another run "
                               f"(run id {attrs.get('run_id')!r}, checkpoint "
                               f"{checkpoint['run_id']!r}): refusing to continue")
-    for name in ("checkpoint.h5", "results.h5", "curves.csv", "summary.json"):
+    for name in RUN_FILES:
         stale = directory / (name + TEMPORARY_SUFFIX)
         if stale.is_file():
             os.unlink(stale)
