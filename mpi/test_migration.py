@@ -5,7 +5,7 @@ from mpi4py import MPI
 
 from warpdem.apps.triax import Triaxial
 from warpdem.config import load_config
-from warpdem.testing import assert_on_all_ranks
+from helpers import assert_on_all_ranks
 
 
 def all_pids(comm, sim):
@@ -44,7 +44,7 @@ def sheared_sample(comm):
     for _ in range(2000):
         sim.scale_radii(1.0 + (1e5 - float(np.mean(test.stresses()))) / 1e5 * 1e-3)
         sim.step()
-    sim.set_contact(0.1, 30.0, rolling=0.6)
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0, rolling_stiffness=0.6)
     sim.walls.set_stress((0, 1), 1e5)
     sim.walls.set_strain_rate(2, 2000.0)
     sim.step(2000)
@@ -52,16 +52,16 @@ def sheared_sample(comm):
 
 
 def history_by_pair(sim):
-    """{(pid, partner pid): (shear, rolling)} of every touching pair, gathered."""
+    """{(pid, partner pid): history block} of every touching pair, gathered."""
     nl = sim.neighbor
     rows = nl.host_rows(np.arange(sim.particles.owned_count))
     out = {}
     for row, p in enumerate(sim.owned("pid")):
         for k in range(rows["partner_count"][row]):
-            shear = rows["shear"][row, k]
-            if np.any(shear != 0):
+            block = rows["history"][row, k]
+            if np.any(block != 0):
                 key = (int(p), int(rows["partner_pid"][row, k]))
-                out[key] = (tuple(shear), tuple(rows["rolling"][row, k]))
+                out[key] = tuple(block)
     merged = {}
     for part in sim.comm.allgather(out):
         merged.update(part)

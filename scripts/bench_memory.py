@@ -10,6 +10,7 @@ bench sample) stacked k x k x k for the smallest k giving at least N spheres.
 import json
 import resource
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -41,14 +42,15 @@ def main(sizes: list[int], tile: str | None = None) -> None:
     import warp as wp
 
     wp.config.quiet = True
-    from warpdem.testing import scene
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from helpers import scene
 
     for n in sizes:
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         x, r = tiled(tile, n) if tile else lattice(n)
         sim = scene(x, r, young=8e8, lower=x.min(0) - 0.2e-3, upper=x.max(0) + 0.2e-3,
                     skin_ratio=0.1)
-        sim.set_contact(0.1, 22.0, rolling=0.6)
+        sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=22.0, rolling_stiffness=0.6)
         sim.step(3)
         after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         count = len(r)

@@ -21,7 +21,8 @@ def main(argv: list[str]) -> int:
     from matplotlib.collections import LineCollection
     from vtk.util.numpy_support import vtk_to_numpy
 
-    from warpdem.testing_vtk import load, read_pvd
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from vtk_helpers import load, read_pvd
 
     vtk_dir = Path(argv[0])
     frames = read_pvd(vtk_dir / "particles.pvd")

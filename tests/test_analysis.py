@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from warpdem.analysis import PHASE_SHEAR, analyze, secant_modulus_50
+from warpdem.analysis import analyze, secant_modulus_50
+from warpdem.phases import SHEAR as PHASE_SHEAR
 from warpdem.walls.servo import WallServo
 
 

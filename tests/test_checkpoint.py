@@ -6,7 +6,7 @@ import sys
 import h5py
 import pytest
 
-from warpdem.testing_restart import TINY, assert_same_results, run_killed
+from restart_helpers import TINY, assert_same_results, run_killed
 
 CLI = [sys.executable, "-m", "warpdem", "triax"]
 

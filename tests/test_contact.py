@@ -1,11 +1,11 @@
-"""Contact law against closed-form results (paper eqs. 1-6, DESIGN.md section 1)."""
+"""Linear contact law against closed-form results (paper eqs. 1-6, docs/physics.md)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from warpdem.testing import scene, set_owned
+from helpers import scene, set_owned
 
 Y = 1.0e8
 RHO = 2600.0
@@ -25,7 +25,7 @@ def test_normal_force_and_stiffness_unequal_radii():
     """Give F_n = k_n u along the line of centres for unequal radii, equal and opposite."""
     r1, r2, u = 1.0e-3, 0.6e-3, 2.0e-6
     sim = pair(r1, r2, u)
-    sim.set_contact(0.1, 30.0)
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0)
     sim.rebuild()
     sim.compute_forces()
     f = sim.owned("force")
@@ -44,7 +44,7 @@ def test_normal_force_and_stiffness_unequal_radii():
 def test_separated_spheres_feel_nothing_and_history_clears():
     """Give zero force once the overlap is gone and clear the stored shear."""
     sim = pair(overlap=-1.0e-7)
-    sim.set_contact(0.1, 30.0)
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0)
     sim.rebuild()
     sim.compute_forces()
     assert np.abs(sim.owned("force")).max() == 0.0
@@ -57,7 +57,7 @@ def test_head_on_collision_conserves_energy_without_damping():
     for factor in (0.02, 0.01):
         sim = scene([[-r * 1.0001, 0, 0], [r * 1.0001, 0, 0]], [r, r], young=Y,
                     velocities=[[0.01, 0, 0], [-0.01, 0, 0]])
-        sim.set_contact(0.1, 30.0)
+        sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0)
         sim.set_dt(factor * r * math.sqrt(RHO / Y))
         m = RHO * 4 / 3 * math.pi * r**3
         e0 = 0.5 * m * 2 * 0.01**2
@@ -91,7 +91,7 @@ def test_tangential_spring_coulomb_cap_and_elastic_unloading():
     r1, r2, u = 1.0e-3, 0.6e-3, 2.0e-6
     alpha, phi = 0.3, 20.0
     sim = pair(r1, r2, u)
-    sim.set_contact(alpha, phi)
+    sim.set_contact(stiffness_ratio=alpha, friction_angle_deg=phi)
     sim.rebuild()
     k_s = alpha * kn(r1, r2)  # eq. 5
     fn = kn(r1, r2) * u
@@ -114,7 +114,8 @@ def test_tangential_spring_coulomb_cap_and_elastic_unloading():
 
 def _rolling_pair(r1, r2, u, omega, alpha, alpha_r, eta=math.inf):
     sim = pair(r1, r2, u)
-    sim.set_contact(alpha, 30.0, rolling=alpha_r, rolling_plastic=eta)
+    sim.set_contact(stiffness_ratio=alpha, friction_angle_deg=30.0, rolling_stiffness=alpha_r,
+                    rolling_plastic_coefficient=eta)
     sim.rebuild()
     # rolling without slip: w_a x (R_a' n) = w_b x (-R_b' n) for branch lengths R' = R - u/2
     ra, rb = r1 - u / 2, r2 - u / 2
@@ -156,7 +157,7 @@ def test_rigid_rotation_keeps_history_tangent_and_constant():
     """Rotate stored shear and rolling history with a rigidly rotating pair, no spurious force."""
     r1, r2, u = 1.0e-3, 1.0e-3, 2.0e-6
     sim = pair(r1, r2, u)
-    sim.set_contact(0.3, 40.0, rolling=0.5)
+    sim.set_contact(stiffness_ratio=0.3, friction_angle_deg=40.0, rolling_stiffness=0.5)
     sim.rebuild()
     f_loaded = _drive_tangential(sim, 1.0e-3, 200)[-1]
     fs0 = np.linalg.norm(f_loaded[1:])
@@ -197,7 +198,7 @@ def test_sphere_wall_force_and_exact_wall_sums():
     sim = scene([[-1.0 + r - u, 0, 0], [0, 0, 1.0 - r + 2 * u]], [r, r], young=Y,
                 lower=lower, upper=upper, velocities=[[0, 0, 0], [0.1, 0, 0]],
                 angular_velocities=[[0, 0, 0], [0, 5.0, 0]])
-    sim.set_contact(0.1, 30.0)
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0)
     sim.rebuild()
     sim.compute_forces()
     f = sim.owned("force")
@@ -220,7 +221,7 @@ def test_global_damping_removes_energy_as_predicted(damping):
     lower = np.array([-1.0, -1.0, -1.0])
     sim = scene([[-1.0 + r * 1.00001, 0, 0]], [r], young=Y, damping=damping, lower=lower,
                 upper=-lower, velocities=[[-v0, 0, 0]])
-    sim.set_contact(0.1, 30.0)
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0)
     m = RHO * 4 / 3 * math.pi * r**3
     # while approaching, a.v < 0 and the wall force is scaled by (1 + lambda); while leaving by
     # (1 - lambda): the spring stores KE0 / (1 + lambda) and returns (1 - lambda) of it

@@ -5,7 +5,8 @@ import pytest
 from mpi4py import MPI
 
 from warpdem.apps.expansion import ExpansionControl
-from warpdem.apps.triax import EXPAND, Triaxial
+from warpdem.apps.triax import Triaxial
+from warpdem.phases import EXPAND
 from warpdem.config import ConfigError, load_config
 
 RULE = ExpansionControl(goal_stress=10e3, goal_porosity=0.0, fast=1.003, slow=1.000025,

@@ -13,6 +13,10 @@ from warpdem.io.results import read_results
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT = 420
+HERTZ_TINY = ["--set", "material.contact_law=hertz_mindlin", "--set",
+              "prepare.max_multiplier=1.001", "--set", "prepare.final_max_multiplier=1.0002"]
+"""The tiny preset with Hertz-Mindlin contacts: its stiffness grows with the overlap, and the
+tiny preset's growth rates then overshoot the stress goal again and again (docs/triaxial.md)."""
 
 
 def mpiexec() -> str:
@@ -41,17 +45,19 @@ def test_mpi_programs(ranks):
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
 
 
-def test_triax_is_bit_identical_on_1_to_4_ranks(tmp_path):
+@pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
+def test_triax_is_bit_identical_on_1_to_4_ranks(tmp_path, law):
     """Give identical results.h5 series and final state on 1, 2, 3 and 4 ranks, and on 2 ranks
-    with the gather form of the pair sum."""
+    with the gather form of the pair sum, with either contact law."""
     runs = {}
+    settings = HERTZ_TINY if law == "hertz_mindlin" else []
     # the last run sums pair forces in the gather form (the GPU default) on 2 ranks
     for key, ranks, pair_sum in ((1, 1, "auto"), (2, 2, "auto"), (3, 3, "auto"), (4, 4, "auto"),
                                  ("gather", 2, "gather")):
         out = tmp_path / f"p{key}"
         result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
                         str(out), "--set", "test.axial_strain=0.03", "--set",
-                        f"run.pair_sum={pair_sum}")
+                        f"run.pair_sum={pair_sum}", *settings)
         assert result.returncode == 0, result.stderr[-3000:]
         runs[key] = read_results(out / "results.h5")
     series, final, _ = runs[1]
@@ -86,7 +92,7 @@ def test_more_ranks_than_the_sample_can_feed_exits_2(tmp_path):
 
 def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):
     """Load the 2-rank series: one piece per rank per frame, joined by the .pvtu files."""
-    from warpdem.testing_vtk import check_series
+    from vtk_helpers import check_series
 
     result = launch(2, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
                     str(tmp_path), "--set", "output.vtk_interval=4000", "--set",
@@ -96,16 +102,20 @@ def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):
     assert (tmp_path / "vtk" / "particles_00000_0001.vtu").exists()
 
 
-def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path):
-    """SIGKILL a 2-rank run, resume on 1 and on 3 ranks: results equal an uninterrupted run."""
-    from warpdem.testing_restart import TINY, assert_same_results, run_killed
+@pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
+def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path, law):
+    """SIGKILL a 2-rank run, resume on 1 and on 3 ranks: results equal an uninterrupted run
+    (Hertz-Mindlin: one kill, resumed on 3 ranks)."""
+    from restart_helpers import TINY, assert_same_results, run_killed
 
+    tiny = TINY + (HERTZ_TINY if law == "hertz_mindlin" else [])
     clean = tmp_path / "clean"
-    result = launch(2, "-m", "warpdem", "triax", *TINY, "--output-dir", str(clean))
+    result = launch(2, "-m", "warpdem", "triax", *tiny, "--output-dir", str(clean))
     assert result.returncode == 0, result.stderr[-2000:]
-    for seed, resume_ranks in ((3, 1), (4, 3)):
+    kills = ((3, 1), (4, 3)) if law == "linear" else ((5, 3),)
+    for seed, resume_ranks in kills:
         out = tmp_path / f"killed{seed}"
-        command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *TINY,
+        command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *tiny,
                    "--output-dir", str(out)]
         assert run_killed(command, out, seed), "finished before the kill"
         result = launch(resume_ranks, "-m", "warpdem", "triax", "--resume", str(out))
@@ -115,7 +125,7 @@ def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path):
 
 def test_sweep_on_rank_groups_matches_one_rank(tmp_path):
     """Run two tests at once on two 1-rank groups: same results as the one-rank sweep."""
-    from warpdem.testing_restart import assert_same_results
+    from restart_helpers import assert_same_results
 
     args = ["-m", "warpdem", "sweep", "--preset", "tiny", "--set", "test.axial_strain=0.01",
             "--vary", "material.rolling_stiffness=0,1"]

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from warpdem.testing import scene, set_owned
+from helpers import scene, set_owned
 
 
 def brute_force(x, r, skin):
@@ -54,7 +54,7 @@ def test_history_survives_rebuild_by_pid():
     r = 1.0e-3
     x = np.array([[0.0, 0, 0], [2 * r - 2e-6, 0, 0], [0, 2 * r - 2e-6, 0]])
     sim = scene(x, [r, r, r])
-    sim.set_contact(0.2, 30.0)
+    sim.set_contact(stiffness_ratio=0.2, friction_angle_deg=30.0)
     sim.rebuild()
     set_owned(sim, "velocity", [[0, 0, 0], [0, 1e-3, 0], [1e-3, 0, 0]])
     for _ in range(30):
@@ -79,7 +79,7 @@ def test_history_follows_partner_when_slots_shift():
     r = 1.0e-3
     x = np.array([[0.0, 0, 0], [10 * r, 0, 0], [2 * r - 2e-6, 0, 0]])
     sim = scene(x, [r, r, r])
-    sim.set_contact(0.2, 30.0)
+    sim.set_contact(stiffness_ratio=0.2, friction_angle_deg=30.0)
     sim.rebuild()  # sphere 0 lists only pid 2
     set_owned(sim, "velocity", [[0, 0, 0], [0, 0, 0], [0, 1e-3, 0]])
     for _ in range(20):
@@ -99,7 +99,7 @@ def test_pair_forces_are_equal_and_opposite_in_a_dense_packing():
     """Sum all contact forces to zero up to round-off (canonical pair orientation)."""
     x, r = random_packing(400, 9, box=0.4e-3)
     sim = scene(x, r, box=1.0e-2)
-    sim.set_contact(0.3, 30.0, rolling=0.5)
+    sim.set_contact(stiffness_ratio=0.3, friction_angle_deg=30.0, rolling_stiffness=0.5)
     sim.set_dt(1e-9)
     set_owned(sim, "velocity", np.random.default_rng(1).normal(0, 1e-3, x.shape))
     sim.step(5)

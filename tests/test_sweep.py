@@ -9,7 +9,7 @@ import pytest
 
 from warpdem.apps.sweep import mohr_envelope, parse_vary, plan
 from warpdem.config import ConfigError
-from warpdem.testing_restart import assert_same_results
+from restart_helpers import assert_same_results
 
 CLI = [sys.executable, "-m", "warpdem"]
 BASE = ["--preset", "tiny", "--set", "test.axial_strain=0.02"]

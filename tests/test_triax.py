@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from warpdem.apps.triax import SHEAR, Triaxial
+from warpdem.apps.triax import Triaxial
+from warpdem.phases import SHEAR
 from warpdem.config import load_config
 from warpdem.io.results import CURVE_COLUMNS, read_results
-from warpdem.testing_restart import assert_same_results
+from restart_helpers import assert_same_results
 
 SUMMARY_KEYS = ["mode", "confining_pressure", "particles", "ranks", "steps", "wall_time_s",
                 "porosity_initial", "young_modulus", "young_modulus_50", "poisson_ratio",

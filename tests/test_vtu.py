@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-from warpdem.testing_vtk import check_series
+from vtk_helpers import check_series
 
 
 def test_vtu_series_loads_in_vtk(tmp_path):

@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from warpdem.phases import SHEAR
+
 ELASTIC_STRAIN = 0.002
 """Default upper end of the elastic fit range [-]."""
 WINDOW_STRAIN = 0.01
@@ -49,7 +51,7 @@ def secant_modulus_50(ea: np.ndarray, q: np.ndarray) -> float:
 def shear_curves(series: dict) -> dict:
     """Strains and stresses of the shear rows, relative to the first shear row."""
     phase = np.asarray(series["phase"])
-    rows = phase == PHASE_SHEAR
+    rows = phase == SHEAR
     lower = np.asarray(series["wall_lower"])[rows]
     upper = np.asarray(series["wall_upper"])[rows]
     length = upper - lower
@@ -62,8 +64,6 @@ def shear_curves(series: dict) -> dict:
             "coordination_number": np.asarray(series["coordination_number"])[rows]}
 
 
-PHASE_NAMES = ["generate", "expand", "consolidate", "shear"]
-PHASE_SHEAR = 3
 
 
 def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
@@ -107,9 +107,9 @@ def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
             "max_dilation_rate": rate}
 
 
-def chang_model(young: float, alpha: float, radius_mean: float, contacts_per_volume: float):
-    """Chang's micromechanical E [Pa] and nu [-] (paper eqs. 13-14) with k_n = Y R_mean."""
-    kn = young * radius_mean
+def chang_model(kn: float, alpha: float, radius_mean: float, contacts_per_volume: float):
+    """Chang's micromechanical E [Pa] and nu [-] (paper eqs. 13-14) of linear contacts of
+    normal stiffness ``kn`` [N/m] and stiffness ratio ``alpha``."""
     diameter = 2.0 * radius_mean
     e = 5.0 * kn * contacts_per_volume * diameter**2 * alpha / (3.0 * (2.0 + 3.0 * alpha))
     return e, (1.0 - alpha) / (2.0 + 3.0 * alpha)

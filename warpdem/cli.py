@@ -8,7 +8,6 @@ unexpected exception on any rank is logged there and aborts the whole job (no ha
 import argparse
 import json
 import logging
-import math
 import sys
 from pathlib import Path
 
@@ -261,7 +260,7 @@ def _sweep(args, comm) -> int:
 
 
 def _calibrate(args, comm) -> int:
-    from warpdem.apps import calibrate, sweep
+    from warpdem.apps import calibrate
     from warpdem.apps.triax import check_plan
     from warpdem.config import config_to_toml, load_config
 
@@ -278,6 +277,7 @@ def _calibrate(args, comm) -> int:
         raise ConfigError(f"--group-size {args.group_size}: must divide the {comm.size} ranks")
 
     def configs(params: dict) -> list:
+        """The test configs of one parameter set, one per target pressure (ascending)."""
         sets = [f"{k}={v!r}" for k, v in params.items()]
         return [load_config(args.config, args.preset, args.set + sets +
                             [f"test.confining_pressure={p!r}"]) for p in pressures]
@@ -288,23 +288,8 @@ def _calibrate(args, comm) -> int:
             check_plan(config, _check_packing(config))
     _init_warp(base.run.device, args.verbose)
     out = Path(args.output_dir)
-    runner = sweep.group_runner(comm, size)  # prepared samples kept across the rounds
-
-    def evaluate(sets: list[dict]) -> list[dict]:
-        tests = []
-        for params in sets:
-            for p, config in zip(pressures, configs(params)):
-                tests.append({"name": calibrate.test_name(params, p), "values": {},
-                              "config": config})
-        rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests", size,
-                                                            runner)}
-        return [{t.label: rows[calibrate.test_name(params, t.pressure)].get(t.name, math.nan)
-                 for t in targets} for params in sets]
-
-    result = calibrate.calibrate(targets, free, args.budget, evaluate, comm.size // size)
-    runner.comm.Free()
+    result = calibrate.run_calibration(comm, configs, targets, free, args.budget, out, size)
     if comm.rank == 0 and result["best"] is not None:
-        calibrate.write_history(out / "calibration.csv", result["history"])
         best = load_config(args.config, args.preset, args.set + [
             f"{k}={v!r}" for k, v in result["values"].items()])
         (out / "calibrated.toml").write_text(config_to_toml(best))
@@ -369,9 +354,9 @@ def _analyze(args) -> int:
     strain = args.elastic_strain if args.elastic_strain is not None else ELASTIC_STRAIN
     if not (0 < strain < 0.2):
         return _fail(f"--elastic-strain {strain!r}: must be in (0, 0.2)")
-    from warpdem.analysis import PHASE_SHEAR
+    from warpdem.phases import SHEAR
 
-    shear_rows = int(np.sum(np.asarray(series.get("phase", [])) == PHASE_SHEAR))
+    shear_rows = int(np.sum(np.asarray(series.get("phase", [])) == SHEAR))
     if shear_rows < 2:
         return _fail(f"analyze {str(path)!r}: {shear_rows} shear rows: the run stopped before "
                      f"it sheared (nothing to analyze)")

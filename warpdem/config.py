@@ -34,6 +34,8 @@ def _finite(value: Any) -> bool:
 
 @dataclass(frozen=True)
 class MaterialConfig:
+    contact_law: str = "linear"
+    """Contact law: 'linear' (the paper's, eqs. 1-6) or 'hertz_mindlin' (docs/physics.md)."""
     young_modulus: float = 8.0e8
     """Contact Young's modulus Y [Pa] (paper eq. 4)."""
     stiffness_ratio: float = 0.1
@@ -50,12 +52,18 @@ class MaterialConfig:
     """Grain density rho [kg/m^3]."""
     generation_friction_angle_deg: float = 20.0
     """Friction angle during radius expansion and consolidation [deg] (rolling off then)."""
+    shear_modulus: float = 29.0e9
+    """Grain shear modulus G [Pa] (hertz_mindlin; quartz)."""
+    poisson_ratio: float = 0.25
+    """Grain Poisson's ratio nu [-] (hertz_mindlin)."""
 
     def __post_init__(self) -> None:
-        require(_finite(self.young_modulus) and self.young_modulus > 0,
-                "material.young_modulus", self.young_modulus, "a positive number [Pa]")
-        require(_finite(self.stiffness_ratio) and self.stiffness_ratio >= 0,
-                "material.stiffness_ratio", self.stiffness_ratio, ">= 0")
+        from warpdem.contact.registry import LAWS
+
+        require(self.contact_law in LAWS, "material.contact_law", self.contact_law,
+                f"one of {', '.join(repr(n) for n in LAWS)}{_hint(str(self.contact_law), LAWS)}")
+        for law in LAWS.values():
+            law.check(self)  # each law checks its own keys
         for key in ("friction_angle_deg", "generation_friction_angle_deg"):
             value = getattr(self, key)
             require(_finite(value) and 0 <= value < 90, f"material.{key}", value, "in [0, 90)")
@@ -250,7 +258,8 @@ class RunConfig:
     device: str = "cpu"
     """Warp device: 'cpu' or 'cuda:N'."""
     dt_factor: float = 0.5
-    """dt = dt_factor min(R) sqrt(rho / Y) [-] (the paper's half P-wave time)."""
+    """dt = dt_factor times the contact law's step scale [-]: linear min(R) sqrt(rho / Y) (0.5: the
+    paper's half P-wave time), hertz_mindlin the Rayleigh time (docs/physics.md)."""
     damping: float = 0.2
     """Global damping lambda [-] (YADE NewtonIntegrator)."""
     skin_factor: float = 0.1

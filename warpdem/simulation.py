@@ -15,6 +15,7 @@ step launches two (gather: three) recorded kernels and reads two small status ar
 allocates nothing.
 """
 
+import dataclasses
 import logging
 import math
 import time
@@ -23,16 +24,9 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
-from warpdem.config import PAIR_SUM_MODES
-from warpdem.contact.kernels import (
-    ContactParams,
-    compute_contact_forces,
-    compute_pair_forces,
-    gather_contacts,
-    gather_forces,
-    measure_contacts,
-    measure_pairs,
-)
+from warpdem.config import PAIR_SUM_MODES, MaterialConfig
+from warpdem.contact.kernels import kernels_for
+from warpdem.contact.registry import LAWS
 from warpdem.integrate.kernels import integrate_leapfrog, scale_radii
 from warpdem.neighbor.pairs import NeighborList
 from warpdem.parallel.domain import Domain
@@ -51,33 +45,52 @@ class UnstableError(RuntimeError):
     """The run produced non-finite values or particles escaped the walls."""
 
 
+@dataclasses.dataclass(frozen=True)
+class StepState:
+    """Where a run stands between steps, beyond the particles: step count, time [s], the last
+    step's exact wall sums (18 int64: forces, stiffnesses, contact counts) and their
+    fixed-point resolutions [N], [N/m] (a checkpoint's contents; warpdem/io/checkpoint.py)."""
+
+    step: int
+    time: float
+    wall_sums: tuple
+    force_resolution: float
+    stiffness_resolution: float
+
+
 class Simulation:
     """DEM state and step of one rank.
 
     Args:
         comm: communicator of the ranks sharing this sample.
-        young: contact Young's modulus [Pa].
-        density: grain density [kg/m^3].
+        material: the material of the current phase (``material.contact_law`` picks the
+            law, warpdem/contact/registry.py; ``set_contact`` changes it between phases).
         lower, upper: initial wall positions [m], shape (3,).
         skin: Verlet skin [m].
         damping: global damping lambda [-].
         force_scale: typical wall force [N] setting the fixed-point resolution.
         device: Warp device.
         slots: initial contact slots per particle.
+        servo: the walls and their control (default: fixed walls at lower, upper).
         pair_sum: 'scatter', 'gather' or 'auto' (scatter on the CPU, gather elsewhere): how
-            pair forces are summed per particle (warpdem.contact.kernels; same bits on the CPU).
+            pair forces are summed per particle (warpdem/contact/kernels.py; same bits on
+            the CPU).
+        resume: a StepState to continue from (a restart) instead of step 0.
     """
 
-    def __init__(self, comm: MPI.Comm, young: float, density: float, lower, upper, skin: float,
+    def __init__(self, comm: MPI.Comm, material: MaterialConfig, lower, upper, skin: float,
                  damping: float = 0.2, force_scale: float = 1.0, device: str = "cpu",
-                 slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto"):
+                 slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto",
+                 resume: StepState | None = None):
         self.comm = comm
         self.device = device
         if pair_sum not in PAIR_SUM_MODES:
             raise ValueError(f"pair_sum must be one of {PAIR_SUM_MODES}, not {pair_sum!r}")
         self.pair_gather = pair_sum == "gather" or (pair_sum == "auto" and
                                                not wp.get_device(device).is_cpu)
-        self.density = float(density)
+        self.law = LAWS[material.contact_law]
+        self.kernels = kernels_for(self.law)
+        self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
         self.domain = Domain(comm)
@@ -85,60 +98,83 @@ class Simulation:
         self.walls.lower[:] = lower
         self.walls.upper[:] = upper
         self.particles = Particles(16, device)
-        self.neighbor = NeighborList(comm, 16, slots, skin, device)
+        self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law.history)
         self.neighbor.gather = self.pair_gather
-        self.params = ContactParams()
-        self.params.young = float(young)
-        self.params.stiffness_ratio = 0.0
-        self.params.tan_friction = 0.0
-        self.params.rolling_stiffness = 0.0
-        self.params.rolling_plastic = -1.0
-        self.params.twisting_stiffness = 0.0
-        self.params.dt = 1.0
-        self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
-        self.stiffness_resolution = 1.0
+        self._dt = 1.0
+        self.params = self.law.build_params(material, self._dt)
+        self._constants_version = 0
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
         self._step_buffer = np.zeros(19, dtype=np.int64)
         self._step_gather = np.zeros((comm.size, 19), dtype=np.int64)
         self._pending = False
         self._request = None
-        self.wall_force = np.zeros(6)
-        self.wall_stiffness = np.zeros(6)
-        self.wall_contacts = np.zeros(6, dtype=np.int64)
+        self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
+        self.stiffness_resolution = 0.0
+        """Set from the law's typical wall stiffness at the first ``load`` (or ``resume``)."""
         self.step_count = 0
         self.time = 0.0
+        self._set_wall_sums(np.zeros(18, dtype=np.int64))
+        if resume is not None:
+            self.step_count, self.time = int(resume.step), float(resume.time)
+            self.force_resolution = resume.force_resolution
+            self.stiffness_resolution = resume.stiffness_resolution
+            self._set_wall_sums(np.asarray(resume.wall_sums, dtype=np.int64))
         self.radius_growth = 0.0
         self.r_max = 0.0
         self.needs_rebuild = True
-        self._launches = None
+        self._launches: tuple | None = None
         self.timers = {"neighbor": 0.0, "halo": 0.0, "forces": 0.0, "integrate": 0.0,
                        "walls": 0.0}
+
+    @classmethod
+    def for_config(cls, config, comm: MPI.Comm, servo: WallServo, radius_mean: float,
+                   material: MaterialConfig, force_scale: float = 1.0,
+                   resume: StepState | None = None) -> "Simulation":
+        """The Simulation of a triaxial test (the one place a run or a restart builds it):
+        skin run.skin_factor * radius_mean [m], damping, device and pair sum from ``config``,
+        ``material`` of the current phase."""
+        run = config.run
+        return cls(comm, material, servo.lower, servo.upper, skin=run.skin_factor * radius_mean,
+                   damping=run.damping, force_scale=force_scale, device=run.device,
+                   servo=servo, pair_sum=run.pair_sum, resume=resume)
 
     # ---- set-up ---------------------------------------------------------------------------
 
     @property
     def dt(self) -> float:
-        return float(self.params.dt)
+        return self._dt
 
     def set_dt(self, dt: float) -> None:
-        self.params.dt = float(dt)
-        self._launches = None
+        self._dt = float(dt)
+        self.params = self.law.build_params(self.material, self._dt)
+        self._constants_version += 1
 
-    def set_contact(self, stiffness_ratio: float, friction_deg: float, rolling: float = 0.0,
-                    rolling_plastic: float = math.inf, twisting: float = 0.0) -> None:
-        """Set the contact law constants (paper Table 1 names)."""
-        self.params.stiffness_ratio = float(stiffness_ratio)
-        self.params.tan_friction = math.tan(math.radians(friction_deg))
-        self.params.rolling_stiffness = float(rolling)
-        plastic = -1.0 if math.isinf(rolling_plastic) else float(rolling_plastic)
-        self.params.rolling_plastic = plastic
-        self.params.twisting_stiffness = float(twisting)
-        self._launches = None
+    def set_material(self, material: MaterialConfig) -> None:
+        """The material of the next steps (same contact law); rebuilds the law's constants."""
+        if material.contact_law != self.law.name:
+            raise ValueError(f"contact law {material.contact_law!r}: this simulation runs "
+                             f"{self.law.name!r}")
+        self.material = material
+        self.set_dt(self._dt)
+
+    def set_contact(self, **changes) -> None:
+        """Change material keys of the current phase (friction_angle_deg, rolling_stiffness,
+        ...; validated as the config is)."""
+        self.set_material(dataclasses.replace(self.material, **changes))
+
+    def state(self) -> StepState:
+        """The StepState of this moment (after a completed step)."""
+        return StepState(self.step_count, self.time, tuple(int(v) for v in self.wall_sums),
+                         self.force_resolution, self.stiffness_resolution)
 
     def load(self, pid: np.ndarray, position: np.ndarray, radius: np.ndarray,
-             velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None):
-        """Take the global particle set (identical on every rank); keep the owned ones."""
+             velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None,
+             fields: dict | None = None, history: dict | None = None):
+        """Take the global particle set (identical on every rank, pid-sorted); keep the owned
+        ones. ``fields``: further per-particle fields of all particles (a restart's mass,
+        inertia, ...; default from the radius and density); ``history``: the padded contact
+        history of all particles (as ``NeighborList.host_rows`` gives it)."""
         mine = self.domain.owns(position, self.walls.lower, self.walls.upper)
         rows = np.nonzero(mine)[0]
         count = len(rows)
@@ -149,24 +185,28 @@ class Simulation:
         p.owned_count = count
         p.ghost_count = 0
         r = radius[rows].astype(np.float64)
-        mass = self.density * 4.0 / 3.0 * np.pi * r**3
+        mass = self.material.density * 4.0 / 3.0 * np.pi * r**3
         zeros = np.zeros((count, 3))
-        p.set_rows("pid", pid[rows].astype(np.int64))
-        p.set_rows("position", position[rows])
-        p.set_rows("position_ref", position[rows])
-        p.set_rows("position_start", position[rows])
-        p.set_rows("velocity", zeros if velocity is None else velocity[rows])
-        p.set_rows("angular_velocity", zeros if angular_velocity is None else
-                   angular_velocity[rows])
-        p.set_rows("radius", r)
-        p.set_rows("mass", mass)
-        p.set_rows("inertia", 0.4 * mass * r**2)
+        values = {"pid": pid[rows].astype(np.int64), "position": position[rows],
+                  "position_ref": position[rows], "position_start": position[rows],
+                  "velocity": zeros if velocity is None else velocity[rows],
+                  "angular_velocity": zeros if angular_velocity is None else
+                  angular_velocity[rows], "radius": r, "mass": mass,
+                  "inertia": 0.4 * mass * r**2}
+        for name, array in (fields or {}).items():
+            values[name] = array[rows]
+        for name, array in values.items():
+            p.set_rows(name, array)
         self.neighbor.clear()
+        if history is not None:
+            self.neighbor.reserve(p.capacity, history["partner_pid"].shape[1])
+            self.neighbor.set_host_rows({k: v[rows] for k, v in history.items()}, 0)
         self.r_max = max_all(self.comm, float(r.max()) if count else 0.0)
-        r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
-        self.stiffness_resolution = self.params.young * max(r_mean, 1e-300) * 2.0**-FIXED_POINT_BITS
+        if self.stiffness_resolution == 0.0:
+            r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
+            self.stiffness_resolution = self.law.stiffness_scale(
+                self.material, max(r_mean, 1e-300)) * 2.0**-FIXED_POINT_BITS
         self.needs_rebuild = True
-        self._launches = None
 
     def mark_shear_start(self) -> None:
         """Remember the current centres as the reference of the shear displacement."""
@@ -206,7 +246,6 @@ class Simulation:
         self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
-        self._launches = None
         self.timers["neighbor"] += time.perf_counter() - tick
 
     def scale_radii(self, factor: float) -> None:
@@ -229,27 +268,27 @@ class Simulation:
         self._finish_step()
 
     def _record(self) -> dict:
-        """Recorded launches of the step kernels (argument packing done once, WARP_CPU_NOTES);
-        re-recorded whenever an array or a constant parameter changes."""
-        if self._launches is not None:
-            return self._launches
+        """Recorded launches of the step kernels (argument packing done once, see
+        docs/design.md); re-recorded when an array, a row count or a constant changed."""
         p = self.particles
         nl = self.neighbor
-        history = nl.current.entries
+        key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version)
+        if self._launches is not None and self._launches[0] == key:
+            return self._launches[1]
+        kernels = self.kernels
         owned = p.owned_count
         walls = [Vec3(*self.walls.lower), Vec3(*self.walls.upper),
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
-        history_out = [history["shear"], history["rolling"], history["twisting"],
-                       history["contact_normal"]]
+        history = nl.current.history
         lists = [nl.partner_row, nl.row_start, nl.partner_count]
         if self.pair_gather:
             pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
             forces = [
-                wp.launch(compute_pair_forces, dim=p.total_count,
+                wp.launch(kernels.pair_forces, dim=p.total_count,
                           inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
                                   self.params],
-                          outputs=history_out + pairs, device=self.device, record_cmd=True),
-                wp.launch(gather_forces, dim=owned,
+                          outputs=[history] + pairs, device=self.device, record_cmd=True),
+                wp.launch(kernels.gather_forces, dim=owned,
                           inputs=[p.position, p.radius, nl.row_start, nl.partner_count,
                                   nl.incoming_start, nl.incoming_count, nl.incoming_entry,
                                   *pairs, self.params, *walls],
@@ -258,19 +297,20 @@ class Simulation:
             ]
         else:
             forces = [wp.launch(
-                compute_contact_forces, dim=p.total_count,
+                kernels.scatter, dim=p.total_count,
                 inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius, *lists,
                         owned, self.params, *walls],
-                outputs=history_out + [p.force, p.torque, self.wall_sum],
+                outputs=[history, p.force, p.torque, self.wall_sum],
                 device=self.device, record_cmd=True)]
         integrate = wp.launch(
             integrate_leapfrog, dim=owned,
             inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(self.damping),
-                    self.params.dt],
+                    Real(self._dt)],
             outputs=[p.position, p.velocity, p.angular_velocity, self.status],
             device=self.device, record_cmd=True)
-        self._launches = {"forces": forces, "integrate": integrate}
-        return self._launches
+        launches = {"forces": forces, "integrate": integrate}
+        self._launches = (key, launches)
+        return launches
 
     def _launch_forces(self) -> None:
         forces = self._record()["forces"]
@@ -285,6 +325,7 @@ class Simulation:
             launch.launch()
 
     def _set_wall_sums(self, sums: np.ndarray) -> None:
+        self.wall_sums = sums.copy()
         self.wall_force = sums[0:6] * self.force_resolution
         self.wall_stiffness = sums[6:12] * self.stiffness_resolution
         self.wall_contacts = sums[12:18]
@@ -360,73 +401,11 @@ class Simulation:
         timers["integrate"] += t3 - t2
         timers["walls"] += time.perf_counter() - t3
 
-    # ---- diagnostics (collective) ----------------------------------------------------------
+    # ---- state access (collective where said) --------------------------------------------
 
     def owned(self, name: str) -> np.ndarray:
         """Host view of the owned rows of a particle field."""
         return self.particles.host(name, slice(0, self.particles.owned_count))
-
-    def diagnostics(self) -> dict:
-        """Global, decomposition-independent diagnostics of the last step.
-
-        unbalanced_force: mean |net force| over particles / mean |contact force| over sphere
-        contacts (YADE's unbalancedForce without walls in the denominator);
-        coordination_number: 2 contacts / particles; kinetic_energy: translational plus
-        rotational [J]; solid_volume [m^3].
-        """
-        p = self.particles
-        nl = self.neighbor
-        if self.domain.send_lists:
-            # ghosts must be at the owned rows' time level (idempotent: the next step repeats it)
-            self.domain.refresh_ghosts(p)
-        lists = [nl.partner_row, nl.row_start, nl.partner_count]
-        shear = nl.current.entries["shear"]
-        outputs = [p.contact_force_sum, p.contact_number]
-        if self.pair_gather:
-            wp.launch(measure_pairs, dim=p.total_count,
-                      inputs=[p.position, p.radius, *lists, shear, self.params.young],
-                      outputs=[nl.pair_value], device=self.device)
-            wp.launch(gather_contacts, dim=p.owned_count,
-                      inputs=[nl.row_start, nl.partner_count, nl.incoming_start,
-                              nl.incoming_count, nl.incoming_entry, nl.pair_value],
-                      outputs=outputs, device=self.device)
-        else:
-            p.contact_force_sum.zero_()
-            p.contact_number.zero_()
-            wp.launch(measure_contacts, dim=p.total_count,
-                      inputs=[nl.visit, p.position, p.radius, *lists, shear, self.params.young],
-                      outputs=outputs, device=self.device)
-        pid = self.owned("pid")
-        f = self.owned("force")
-        v = self.owned("velocity")
-        w = self.owned("angular_velocity")
-        m = self.owned("mass")
-        inertia = self.owned("inertia")
-        r = self.owned("radius")
-        columns = np.column_stack([
-            np.linalg.norm(f, axis=1),
-            self.owned("contact_force_sum"),
-            self.owned("contact_number").astype(np.float64),
-            0.5 * m * np.einsum("ij,ij->i", v, v) + 0.5 * inertia * np.einsum("ij,ij->i", w, w),
-            4.0 / 3.0 * np.pi * r**3,
-            r,
-        ])
-        sums = ordered_sum(self.comm, pid, columns)
-        n = self.comm.allreduce(len(pid), op=MPI.SUM)
-        contacts2 = sums[2]
-        mean_contact = sums[1] / contacts2 if contacts2 > 0 else 0.0
-        unbalanced = (sums[0] / n) / mean_contact if mean_contact > 0 else 1.0
-        r_min = self.comm.allreduce(float(r.min()) if len(r) else math.inf, op=MPI.MIN)
-        r_max = max_all(self.comm, float(r.max()) if len(r) else 0.0)
-        return {"unbalanced_force": unbalanced, "coordination_number": contacts2 / n,
-                "kinetic_energy": sums[3], "solid_volume": sums[4], "particles": n,
-                "radius_mean": sums[5] / n, "radius_min": r_min, "radius_max": r_max}
-
-    def escaped(self, margin: float) -> int:
-        """Number of particles whose centre is more than ``margin`` outside the walls."""
-        x = self.owned("position")
-        out = np.any((x < self.walls.lower - margin) | (x > self.walls.upper + margin), axis=1)
-        return int(self.comm.allreduce(int(out.sum()), op=MPI.SUM))
 
     def gather(self, names: list[str]) -> dict[str, np.ndarray]:
         """Owned fields of all ranks sorted by pid, on every rank."""

@@ -76,6 +76,8 @@ class Particles:
         self.owned_count = 0
         self.ghost_count = 0
         self.arrays: dict[str, wp.array] = {}
+        self.version = 0
+        """Bumped whenever the arrays are reallocated."""
         self.reserve(max(capacity, 1))
 
     @property
@@ -102,6 +104,7 @@ class Particles:
                 wp.copy(array, old, count=used)
             self.arrays[name] = array
         self.capacity = new_capacity
+        self.version += 1
         return True
 
     def host(self, name: str, rows: slice | None = None) -> np.ndarray:

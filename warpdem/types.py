@@ -1,6 +1,6 @@
 """Numeric precision of the whole package, chosen here only.
 
-Positions must be float64 (WARP_CPU_NOTES: in float32 a slow sphere does not move at all), so
+Positions must be float64 (docs/design.md: in float32 a slow sphere does not move at all), so
 float64 is used throughout: ``Real`` for scalars, ``Vec3`` for vectors, ``np_real`` on the host.
 """
 

@@ -30,6 +30,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
               seed: int = 1, pair_sum: str = "auto") -> dict:
     """Prepare a sample and time ``steps`` shear steps; returns the JSON record."""
     from warpdem.apps.triax import Triaxial
+    from warpdem.diagnostics import diagnostics
 
     config = bench_config(particles, packing, device, seed, pair_sum)
     test = Triaxial(config, comm)
@@ -49,7 +50,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     comm.Barrier()
     elapsed = time.perf_counter() - tick
     elapsed = comm.allreduce(elapsed, op=MPI.MAX)
-    d = sim.diagnostics()
+    d = diagnostics(sim)
     n = d["particles"]
     timers = {k: comm.allreduce(v, op=MPI.MAX) for k, v in sim.timers.items()}
     other = max(0.0, elapsed - sum(timers.values()))

@@ -280,6 +280,35 @@ def calibrate(targets: list[Target], free: list[FreeParameter], budget: int, eva
                                                   if k in {p.key for p in free}}}
 
 
+def run_calibration(comm, configs, targets: list[Target], free: list[FreeParameter],
+                    budget: int, out: Path, group_size: int) -> dict:
+    """The calibration as ``calibrate`` runs it (collective): every test a triaxial test in
+    ``out/tests/<test_name>`` (finished ones are read back, so a rerun resumes), on rank groups
+    of ``group_size`` that keep their prepared samples across rounds; ``configs(params)``
+    gives the test configs of a parameter set, one per target pressure in ascending order.
+    Writes ``out/calibration.csv``; returns ``calibrate``'s result."""
+    from warpdem.apps import sweep
+
+    pressures = sorted({t.pressure for t in targets})
+    runner = sweep.group_runner(comm, group_size)  # prepared samples kept across the rounds
+
+    def evaluate(sets: list[dict]) -> list[dict]:
+        tests = []
+        for params in sets:
+            for p, config in zip(pressures, configs(params), strict=True):
+                tests.append({"name": test_name(params, p), "values": {}, "config": config})
+        rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests",
+                                                            group_size, runner)}
+        return [{t.label: rows[test_name(params, t.pressure)].get(t.name, math.nan)
+                 for t in targets} for params in sets]
+
+    result = calibrate(targets, free, budget, evaluate, comm.size // group_size)
+    runner.comm.Free()
+    if comm.rank == 0 and result["best"] is not None:
+        write_history(out / "calibration.csv", result["history"])
+    return result
+
+
 def test_name(params: dict, pressure: float) -> str:
     """Directory name of one test: the free values (6 significant digits) and the pressure."""
     text = ",".join(f"{k.split('.')[1]}={v:.6g}" for k, v in params.items())

@@ -124,9 +124,7 @@ class TestRunner:
                      "preparation)", directory.name)
         triax = Triaxial(config, self.comm, directory)
         checkpoint.restore(triax, self.prepared[key])
-        m = config.material
-        triax.sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
-                              m.rolling_plastic_coefficient, m.twisting_stiffness)
+        triax.sim.set_material(config.material)
         triax.shear()
         summary = triax.summary()
         text = config_to_toml(config)
@@ -234,11 +232,12 @@ def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path
         for ax, (name, label, model) in zip(axes.flat, panels, strict=True):
             ax.plot(x, [row[name] if row[name] is not None else math.nan for row in rows],
                     "ko-", label="DEM")
-            if model == "chang":
+            chang = all(row["chang_young_modulus"] is not None for row in rows)
+            if model == "chang" and chang:
                 ax.plot(x, [row["chang_young_modulus"] / row["young_modulus"]
                             * row["young_modulus_over_y"] for row in rows], "b--",
                         label="Chang eq. 13")
-            if model == "chang_nu":
+            if model == "chang_nu" and chang:
                 ax.plot(x, [row["chang_poisson_ratio"] for row in rows], "b--",
                         label="Chang eq. 14")
             ax.set_xlabel(key)

@@ -1,4 +1,4 @@
-"""The numerical triaxial apparatus (paper section 2.2; DESIGN.md section 2).
+"""The numerical triaxial apparatus (paper section 2.2; docs/triaxial.md).
 
 Phases, each with its stop criterion (logged when it ends):
 0 generate     random loose cloud (or an imported packing, box fitted around it);
@@ -18,26 +18,28 @@ Phases, each with its stop criterion (logged when it ends):
 The same code runs on any communicator: all decisions use exact or pid-ordered global sums.
 """
 
+import dataclasses
 import logging
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 from mpi4py import MPI
 
-from warpdem.analysis import PHASE_NAMES, analyze, chang_model, dimensionless_numbers
+from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
-from warpdem.config import Config, ConfigError
+from warpdem.config import Config, ConfigError, MaterialConfig
+from warpdem.contact.registry import LAWS
+from warpdem.diagnostics import diagnostics, escaped, measure_contacts
 from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
+from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
+from warpdem.recorder import Recorder
 from warpdem.simulation import Simulation, UnstableError
 from warpdem.walls.servo import WallServo
 
 log = logging.getLogger(__name__)
-
-GENERATE, EXPAND, CONSOLIDATE, SHEAR, FINISHED = range(5)
 
 INTERIOR_MARGIN_DIAMETERS = 2.0
 """Distance from the walls, in mean diameters, of the box whose porosity is
@@ -75,7 +77,7 @@ def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
     if count < MIN_SPHERES:
         raise ConfigError(f"{where}: a triaxial test needs at least {MIN_SPHERES} spheres "
                           f"(with fewer, no sphere lies two diameters from every wall)")
-    dt = config.run.dt_factor * r_min * math.sqrt(m.density / m.young_modulus)
+    dt = LAWS[m.contact_law].time_step(m, r_min, config.run.dt_factor)
     steps = t.axial_strain / (t.strain_rate * dt)
     if steps > t.max_steps:
         raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: plans {steps:.3g} shear steps "
@@ -92,28 +94,11 @@ class PhaseBudgetError(RuntimeError):
     """A preparation phase did not reach its criterion within prepare.max_steps."""
 
 
-@dataclass
-class Recorder:
-    """Time series kept on every rank (identical everywhere), written by rank 0."""
-
-    rows: dict = field(default_factory=dict)
-
-    def add(self, **values) -> None:
-        for key, value in values.items():
-            self.rows.setdefault(key, []).append(value)
-
-    def series(self) -> dict:
-        out = {k: np.asarray(v) for k, v in self.rows.items()}
-        if "wall_lower" in out and len(out["step"]):
-            length = out["wall_upper"] - out["wall_lower"]
-            phase = out["phase"]
-            start = np.nonzero(phase == SHEAR)[0]
-            ref = length[start[0]] if len(start) else length[0]
-            strain = np.log(ref / length)
-            out["axial_strain"] = strain[:, 2]
-            out["volumetric_strain"] = strain.sum(axis=1)
-            out["strain_xx"], out["strain_yy"], out["strain_zz"] = strain.T
-        return out
+def preparation_material(material: MaterialConfig, friction_deg: float) -> MaterialConfig:
+    """The material of expansion and consolidation: friction ``friction_deg``, no rolling or
+    twisting resistance."""
+    return dataclasses.replace(material, friction_angle_deg=friction_deg,
+                               rolling_stiffness=0.0, twisting_stiffness=0.0)
 
 
 class Triaxial:
@@ -164,12 +149,9 @@ class Triaxial:
         area = float((upper - lower)[0] * (upper - lower)[1])
         servo = WallServo(lower, upper, c.servo.stress_damping, c.servo.memory,
                           c.servo.max_velocity)
-        sim = Simulation(self.comm, c.material.young_modulus, c.material.density, lower, upper,
-                         skin=c.run.skin_factor * float(np.mean(radii)), damping=c.run.damping,
-                         force_scale=sigma * area, device=c.run.device, servo=servo,
-                         pair_sum=c.run.pair_sum)
-        m = c.material
-        sim.set_contact(m.stiffness_ratio, m.generation_friction_angle_deg)
+        material = preparation_material(c.material, c.material.generation_friction_angle_deg)
+        sim = Simulation.for_config(c, self.comm, servo, float(np.mean(radii)), material,
+                                    force_scale=sigma * area)
         sim.load(np.arange(len(radii), dtype=np.int64), centres, radii)
         self.sim = sim
         sim.domain.check_width(lower, upper, sim.halo)
@@ -183,8 +165,7 @@ class Triaxial:
         c = self.config
         r_min = self.comm.allreduce(float(self.sim.owned("radius").min(initial=math.inf)),
                                     op=MPI.MIN)
-        self.sim.set_dt(c.run.dt_factor * r_min * math.sqrt(c.material.density /
-                                                            c.material.young_modulus))
+        self.sim.set_dt(self.sim.law.time_step(c.material, r_min, c.run.dt_factor))
 
     # ---- measurements ---------------------------------------------------------------------
 
@@ -195,7 +176,7 @@ class Triaxial:
     def record(self) -> dict:
         """Append one row to the series (collective)."""
         sim = self.sim
-        d = sim.diagnostics()
+        d = diagnostics(sim)
         s = self.stresses()
         sxx, syy, szz = 0.5 * (s[0::2] + s[1::2])
         volume = float(np.prod(sim.walls.lengths))
@@ -219,9 +200,9 @@ class Triaxial:
             raise UnstableError(f"non-finite kinetic energy at {where}")
         if d["kinetic_energy"] > self.config.test.confining_pressure * volume:
             raise UnstableError(f"kinetic energy blew up ({d['kinetic_energy']:.3g} J) at {where}")
-        escaped = sim.escaped(2.0 * d["radius_max"])
-        if escaped:
-            raise UnstableError(f"{escaped} particles left the walls at {where}")
+        lost = escaped(sim, 2.0 * d["radius_max"])
+        if lost:
+            raise UnstableError(f"{lost} particles left the walls at {where}")
 
     def _progress(self, label: str, extra: str = "") -> None:
         s = self.stresses()
@@ -249,7 +230,7 @@ class Triaxial:
             from warpdem.io.vtu import VtuWriter
 
             self.vtu = VtuWriter(self.output_dir, self.comm)
-        self.sim.diagnostics()  # fills the per-particle contact numbers
+        measure_contacts(self.sim)  # fills the per-particle contact numbers
         self.vtu.write(self.sim, self.stresses())
         self.next_frame = (self.sim.step_count // interval + 1) * interval
 
@@ -343,14 +324,13 @@ class Triaxial:
                         f"prepare.target_porosity = {target} with the friction lowered to "
                         f"{loop['friction']:.2g} deg: this sample cannot be that dense")
                 loop["friction"] *= 0.99
-                sim.set_contact(m.stiffness_ratio, loop["friction"])
+                sim.set_material(preparation_material(m, loop["friction"]))
             self.after_record()
         self.frame(force=True)
         if target:
             log.info("consolidate: porosity %.4f <= %.4f with friction %.3g deg", d["porosity"],
                      target, loop["friction"])
-        sim.set_contact(m.stiffness_ratio, m.friction_angle_deg, m.rolling_stiffness,
-                        m.rolling_plastic_coefficient, m.twisting_stiffness)
+        sim.set_material(m)
         self.info["porosity_initial"] = d["porosity"]
         self.info["porosity_interior"] = self.interior_porosity(d["radius_mean"])
         self.info["coordination_number_initial"] = d["coordination_number"]
@@ -472,8 +452,13 @@ class Triaxial:
         numbers = dimensionless_numbers(c, r_mean, float(np.min(box)))
         contacts_per_volume = 0.5 * self.info["coordination_number_initial"] * n / float(
             np.prod(box))
-        chang_e, chang_nu = chang_model(c.material.young_modulus, c.material.stiffness_ratio,
-                                        r_mean, contacts_per_volume)
+        chang_e = chang_nu = stiffness_number = e_over_y = None
+        springs = sim.law.mean_pair_stiffness
+        if springs is not None:  # a linear law: Chang's model and the paper's E / Y apply
+            kn, alpha = springs(c.material, r_mean)
+            chang_e, chang_nu = chang_model(kn, alpha, r_mean, contacts_per_volume)
+            stiffness_number = numbers["stiffness_number"]
+            e_over_y = values["young_modulus"] / c.material.young_modulus
         summary = {
             "mode": c.test.mode, "confining_pressure": c.test.confining_pressure,
             "particles": n, "ranks": self.comm.size, "steps": sim.step_count,
@@ -481,12 +466,12 @@ class Triaxial:
             "porosity_interior": self.info["porosity_interior"],
             **values,
             "inertial_number": numbers["inertial_number"],
-            "stiffness_number": numbers["stiffness_number"],
+            "stiffness_number": stiffness_number,
             "particle_steps_per_second": n * shear_steps / max(shear_time, 1e-9),
             "radius_over_box": numbers["radius_over_box"],
             "coordination_number_initial": self.info["coordination_number_initial"],
             "chang_young_modulus": chang_e, "chang_poisson_ratio": chang_nu,
-            "young_modulus_over_y": values["young_modulus"] / c.material.young_modulus,
+            "young_modulus_over_y": e_over_y,
             "dt": sim.dt,
         }
         if numbers["inertial_number"] > 1e-3 and self.comm.rank == 0:
@@ -509,8 +494,8 @@ def print_table(summary: dict, stream=sys.stdout) -> None:
         ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg"),
         ("initial porosity", summary["porosity_initial"], ""),
         ("interior porosity", summary["porosity_interior"], ""),
-        ("Chang E / nu", summary["chang_young_modulus"] / 1e6, f"MPa / "
-         f"{summary['chang_poisson_ratio']:.3f}"),
+        ("Chang E / nu", (summary["chang_young_modulus"] or math.nan) / 1e6,
+         f"MPa / {summary['chang_poisson_ratio'] or math.nan:.3f}"),
         ("inertial number I", summary["inertial_number"], ""),
         ("particle-steps/s (shear)", summary["particle_steps_per_second"], ""),
         ("wall time", summary["wall_time_s"], "s"),

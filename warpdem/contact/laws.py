@@ -14,7 +14,7 @@ def normal_stiffness(radius_i: Real, radius_j: Real, young: Real) -> Real:
 
 @wp.func
 def true_sign(value: Real) -> Real:
-    """Sign with sign(0) = 0 (``wp.sign(0.0)`` returns +1, see WARP_CPU_NOTES)."""
+    """Sign with sign(0) = 0 (``wp.sign(0.0)`` returns +1, docs/design.md)."""
     if value > Real(0.0):
         return Real(1.0)
     if value < Real(0.0):

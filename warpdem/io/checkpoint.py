@@ -1,18 +1,21 @@
 """Checkpoints: the full state of a triaxial test in one HDF5 file, and exact restart.
 
 ``DIR/checkpoint.h5`` holds, pid-sorted: every EXCHANGE particle field (position, velocities,
-radius, mass, inertia, ...), each particle's contact-history slots (partner pids, shear force,
-rolling and twisting moments, last normal), and the walls with their servo state, the contact
-constants, dt, step, time, the last exact wall sums, the phase and its loop state, the recorded
-series, the VTU frame list and the resolved config. It is written to ``checkpoint.h5.tmp`` and
-renamed, so a crash leaves the previous checkpoint intact; results.h5 is rewritten (also
-atomically) at the same moments, so the curves can be read while the run goes on.
+radius, mass, inertia, ...), each particle's contact-history slots (partner pids and the
+contact law's history blocks, whatever the law keeps in them; the law's name and block layout
+are attributes), and the walls with their servo state, the material of the current phase, dt,
+the StepState (step, time, the last exact wall sums and their resolutions), the phase and its
+loop state, the recorded series, the VTU frame list and the resolved config. It is written to
+``checkpoint.h5.tmp`` and renamed, so a crash leaves the previous checkpoint intact; results.h5
+is rewritten (also atomically) at the same moments, so the curves can be read while the run
+goes on.
 
 Restart is exact: a resumed run is the same computation as an uninterrupted one on any number
 of ranks, because the state above is everything the step reads (the neighbour list is rebuilt,
 which never changes results: it is a superset of the contacts and history is matched by pid).
 """
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -22,14 +25,13 @@ from mpi4py import MPI
 
 from warpdem.config import ConfigError
 from warpdem.io.outdir import config_hash
+from warpdem.neighbor.pairs import CARRIED
 from warpdem.parallel.domain import EXCHANGE_FIELDS
 from warpdem.parallel.reduce import gather_by_pid
+from warpdem.phases import FINISHED
 
 FORMAT = "warpdem-checkpoint"
-VERSION = 2
-HISTORY = ["partner_pid", "shear", "rolling", "twisting", "contact_normal"]
-FINISHED_PHASE = 4
-"""Largest phase id a checkpoint holds (a finished run; warpdem/apps/triax.py)."""
+VERSION = 3
 LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 
@@ -43,7 +45,7 @@ def _gather(sim) -> dict:
     width = comm.allreduce(nl.slots, op=MPI.MAX)
     out = sim.gather([n for n in EXCHANGE_FIELDS + LAST_STEP if n != "pid"])
     rows = nl.host_rows(np.arange(owned))
-    for name in HISTORY:
+    for name in CARRIED:
         values = rows[name]
         padded = np.zeros((owned, width) + values.shape[2:], dtype=values.dtype)
         padded[:, : values.shape[1]] = values
@@ -92,6 +94,9 @@ class Checkpointer:
             f.attrs["config"] = self.config_text
             f.attrs["config_hash"] = config_hash(self.config_text)
             f.attrs["run_id"] = self.attrs["run_id"]
+            f.attrs["contact_law"] = test.sim.law.name
+            f.attrs["history_layout"] = json.dumps(
+                [[h.name, h.width] for h in test.sim.law.history])
             f.attrs["state"] = json.dumps(data["state"])
             group = f.create_group("particles")
             for name, values in data["particles"].items():
@@ -111,15 +116,9 @@ def capture(test) -> dict:
         "phase": test.phase, "loop": test.loop, "info": test.info, "timing": test.totals(),
         "imported": test.imported, "next_frame": test.next_frame,
         "frames": test.vtu.frames if test.vtu is not None else [],
-        "step": sim.step_count, "time": sim.time, "dt": sim.dt,
-        "force_resolution": sim.force_resolution,
-        "stiffness_resolution": sim.stiffness_resolution,
-        "contact": {k: getattr(sim.params, k) for k in (
-            "stiffness_ratio", "tan_friction", "rolling_stiffness", "rolling_plastic",
-            "twisting_stiffness")},
+        "step_state": dataclasses.asdict(sim.state()), "dt": sim.dt,
+        "material": dataclasses.asdict(sim.material),
         "walls": {k: np.asarray(v).tolist() for k, v in sim.walls.state().items()},
-        "wall_force": sim.wall_force.tolist(), "wall_stiffness": sim.wall_stiffness.tolist(),
-        "wall_contacts": [int(v) for v in sim.wall_contacts],
     }
     return {"state": json.loads(json.dumps(state)), "particles": _gather(sim),
             "series": test.recorder.series()}
@@ -177,8 +176,12 @@ def _self_check(data: dict, path: Path) -> None:
         fail(f"{n} particles, but its settings generate sample.particles = "
              f"{config.sample.particles}")
     state = data["state"]
-    if not (1 <= state["phase"] <= FINISHED_PHASE and state["step"] >= 0):
-        fail(f"phase {state['phase']} at step {state['step']}")
+    step = state["step_state"]["step"]
+    if not (1 <= state["phase"] <= FINISHED and step >= 0):
+        fail(f"phase {state['phase']} at step {step}")
+    if state["material"]["contact_law"] != config.material.contact_law:
+        fail(f"its particles ran the {state['material']['contact_law']!r} contact law, its "
+             f"settings say {config.material.contact_law!r}")
     lower = np.asarray(state["walls"]["lower"])
     upper = np.asarray(state["walls"]["upper"])
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
@@ -192,53 +195,28 @@ def _self_check(data: dict, path: Path) -> None:
 
 
 def restore(test, data: dict) -> None:
-    """Rebuild ``test.sim`` and the test's phase state from a checkpoint (collective)."""
-    from warpdem.apps.triax import Recorder
-    from warpdem.simulation import Simulation
-    from warpdem.walls.servo import AxisControl, WallServo
+    """Rebuild ``test.sim`` and the test's phase state from a checkpoint (collective): the
+    servo, the Simulation and its particles through their constructors."""
+    from warpdem.config import MaterialConfig
+    from warpdem.recorder import Recorder
+    from warpdem.simulation import Simulation, StepState
+    from warpdem.walls.servo import WallServo
 
     c = test.config
     state = data["state"]
     part = data["particles"]
-    walls = state["walls"]
-    servo = WallServo(walls["lower"], walls["upper"], c.servo.stress_damping, c.servo.memory,
-                      c.servo.max_velocity)
-    servo.previous[:] = walls["previous"]
-    servo.goal[:] = walls["goal"]
-    servo.strain_rate[:] = walls["strain_rate"]
-    servo.current_rate[:] = walls["current_rate"]
-    servo.ramp_steps[:] = walls["ramp_steps"]
-    servo.control = [AxisControl(v) for v in walls["control"]]
-    sim = Simulation(test.comm, c.material.young_modulus, c.material.density,
-                     np.asarray(walls["lower"]), np.asarray(walls["upper"]),
-                     skin=c.run.skin_factor * float(np.mean(part["radius"])),
-                     damping=c.run.damping, device=c.run.device, servo=servo,
-                     pair_sum=c.run.pair_sum)
-    contact = state["contact"]
-    sim.params.stiffness_ratio = contact["stiffness_ratio"]
-    sim.params.tan_friction = contact["tan_friction"]
-    sim.params.rolling_stiffness = contact["rolling_stiffness"]
-    sim.params.rolling_plastic = contact["rolling_plastic"]
-    sim.params.twisting_stiffness = contact["twisting_stiffness"]
+    servo = WallServo.from_state(state["walls"], c.servo.stress_damping, c.servo.memory,
+                                 c.servo.max_velocity)
+    sim = Simulation.for_config(c, test.comm, servo, float(np.mean(part["radius"])),
+                                MaterialConfig(**state["material"]),
+                                resume=StepState(**state["step_state"]))
     sim.set_dt(state["dt"])
+    given = ("pid", "position", "radius", "velocity", "angular_velocity")
+    fields = {name: part[name] for name in EXCHANGE_FIELDS + LAST_STEP if name not in given}
+    history = {name: part[name] for name in CARRIED}
+    history["partner_count"] = part["partner_count"].astype(np.int32)
     sim.load(part["pid"], part["position"], part["radius"], part["velocity"],
-             part["angular_velocity"])
-    rows = np.searchsorted(part["pid"], sim.owned("pid"))
-    for name in EXCHANGE_FIELDS + LAST_STEP:
-        if name not in ("pid", "position", "radius", "velocity", "angular_velocity"):
-            sim.particles.set_rows(name, part[name][rows])
-    width = part["partner_pid"].shape[1]
-    sim.neighbor.reserve(sim.particles.capacity, width)
-    history = {name: part[name][rows] for name in HISTORY}
-    history["partner_count"] = part["partner_count"][rows].astype(np.int32)
-    sim.neighbor.set_host_rows(history, 0)
-    sim.force_resolution = state["force_resolution"]
-    sim.stiffness_resolution = state["stiffness_resolution"]
-    sim.step_count = state["step"]
-    sim.time = state["time"]
-    sim.wall_force = np.asarray(state["wall_force"])
-    sim.wall_stiffness = np.asarray(state["wall_stiffness"])
-    sim.wall_contacts = np.asarray(state["wall_contacts"], dtype=np.int64)
+             part["angular_velocity"], fields=fields, history=history)
     # lists and ghosts now, so a record made before the next step sees valid ones (rows keep
     # their particles: ownership was just assigned by position, nothing migrates)
     sim.rebuild()
@@ -249,9 +227,7 @@ def restore(test, data: dict) -> None:
     test.timing = state["timing"]
     test.imported = state["imported"]
     test.next_frame = state["next_frame"]
-    test.recorder = Recorder({k: list(v) for k, v in data["series"].items()
-                              if k not in ("axial_strain", "volumetric_strain", "strain_xx",
-                                           "strain_yy", "strain_zz")})
+    test.recorder = Recorder.from_series(data["series"])
     if state["frames"] and test.output_dir is not None and c.output.vtk_interval:
         from warpdem.io.vtu import VtuWriter
 

@@ -5,8 +5,8 @@ Layout under ``DIR/vtk/``:
   radius, pid, rank, velocity, angular_velocity, force, torque, coordination_number,
   displacement (since the start of shear);
 - ``contacts_FFFFF_RRRR.vtu``: the touching pairs whose lower-pid sphere this rank owns, as line
-  cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N],
-  rolling_moment [N m] (force chains);
+  cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N]
+  and the contact law's history outputs (both laws: rolling_moment [N m]) (force chains);
 - ``walls_FFFFF.vtu`` (rank 0): the six walls as quads with cell data wall (0..5) and
   normal_stress [Pa];
 - ``particles_FFFFF.pvtu``, ``contacts_FFFFF.pvtu``: the pieces of one frame;
@@ -57,28 +57,47 @@ def _schema(data: dict) -> dict:
 
 
 def contact_network(sim) -> dict:
-    """Touching pairs whose lower-pid sphere is owned here: endpoints and force magnitudes."""
+    """Touching pairs whose lower-pid sphere is owned here: endpoints, the normal and
+    tangential force magnitudes (the law's ``forces``, warpdem/contact/model.py) and the
+    magnitude of every history field the law marks for output."""
+    import warp as wp
+
     p = sim.particles
     nl = sim.neighbor
     owned = p.owned_count
     x = p.host("position")
-    r = p.host("radius")
     pid = p.host("pid")
     count = nl.partner_count.numpy()[:owned]
     rows, _, entry = entry_index(nl.row_start.numpy()[:owned], count)
     j = nl.partner_row.numpy()[entry]
     lower = pid[rows] < pid[j]
     rows, entry, j = rows[lower], entry[lower], j[lower]
-    d = x[j] - x[rows]
-    overlap = r[rows] + r[j] - np.linalg.norm(d, axis=1)
-    touching = overlap > 0
-    rows, entry, j, overlap = rows[touching], entry[touching], j[touching], overlap[touching]
-    kn = 2.0 * sim.params.young * r[rows] * r[j] / (r[rows] + r[j])
-    shear = nl.current.entries["shear"].numpy()[entry]
-    rolling = nl.current.entries["rolling"].numpy()[entry]
-    return {"a": x[rows], "b": x[j], "pid_a": pid[rows], "pid_b": pid[j],
-            "normal_force": kn * overlap, "shear_force": np.linalg.norm(shear, axis=1),
-            "rolling_moment": np.linalg.norm(rolling, axis=1)}
+    n = len(rows)
+    normal = wp.zeros(n, dtype=wp.float64, device=sim.device)
+    tangential = wp.zeros(n, dtype=wp.float64, device=sim.device)
+    if n:
+        wp.launch(sim.kernels.entry_forces, dim=n,
+                  inputs=[wp.array(rows.astype(np.int32), device=sim.device),
+                          wp.array(j.astype(np.int32), device=sim.device),
+                          wp.array(entry.astype(np.int32), device=sim.device), p.position,
+                          p.radius, sim.params, nl.current.history],
+                  outputs=[normal, tangential], device=sim.device)
+    normal, tangential = normal.numpy(), tangential.numpy()
+    touching = normal > 0
+    out = {"a": x[rows[touching]], "b": x[j[touching]], "pid_a": pid[rows[touching]],
+           "pid_b": pid[j[touching]], "normal_force": normal[touching],
+           "shear_force": tangential[touching]}
+    block = nl.current.history.numpy()[entry[touching]]
+    for field in sim.law.history:
+        if field.output:
+            out[field.output] = np.linalg.norm(block[:, nl.layout[field.name]], axis=1)
+    return out
+
+
+def contact_cell_names(law) -> list[str]:
+    """Cell arrays of the contacts pieces: pids, force magnitudes, the law's outputs."""
+    return ["pid_a", "pid_b", "normal_force", "shear_force"] + [
+        f.output for f in law.history if f.output]
 
 
 class VtuWriter:
@@ -116,8 +135,7 @@ class VtuWriter:
         }
         net = contact_network(sim)
         lines = len(net["pid_a"])
-        cell_data = {k: net[k] for k in ("pid_a", "pid_b", "normal_force", "shear_force",
-                                         "rolling_moment")}
+        cell_data = {k: net[k] for k in contact_cell_names(sim.law)}
         has = self.comm.allgather((owned > 0, lines > 0))
         if owned:
             meshio.write(self.directory / f"particles_{frame:05d}_{rank:04d}.vtu",

@@ -145,22 +145,17 @@ def compact_pairs(
     old_start: wp.array(dtype=wp.int32),
     old_count: wp.array(dtype=wp.int32),
     old_pid: wp.array(dtype=wp.int64),
-    old_shear: wp.array(dtype=Vec3),
-    old_rolling: wp.array(dtype=Vec3),
-    old_twisting: wp.array(dtype=Real),
-    old_normal: wp.array(dtype=Vec3),
+    old_history: wp.array2d(dtype=Real),
     # outputs
     partner_row: wp.array(dtype=wp.int32),
     partner_pid: wp.array(dtype=wp.int64),
-    shear: wp.array(dtype=Vec3),
-    rolling: wp.array(dtype=Vec3),
-    twisting: wp.array(dtype=Real),
-    contact_normal: wp.array(dtype=Vec3),
+    history: wp.array2d(dtype=Real),
 ):
-    """Copy row i's scratch columns to its entries [start, start + count) and carry history
-    over from the row's previous entries by partner pid (both pid-sorted: a merge)."""
+    """Copy row i's scratch columns to its entries [start, start + count) and carry each
+    entry's history block over from the row's previous entries by partner pid (both
+    pid-sorted: a merge); a new pair starts with a zero block."""
     i = wp.tid()
-    zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
+    width = history.shape[1]
     e0 = start[i]
     m = old_start[i]
     m_end = m + old_count[i]
@@ -172,12 +167,8 @@ def compact_pairs(
         while m < m_end and old_pid[m] < pk:
             m = m + 1
         if m < m_end and old_pid[m] == pk:
-            shear[e] = old_shear[m]
-            rolling[e] = old_rolling[m]
-            twisting[e] = old_twisting[m]
-            contact_normal[e] = old_normal[m]
+            for c in range(width):
+                history[e, c] = old_history[m, c]
         else:
-            shear[e] = zero
-            rolling[e] = zero
-            twisting[e] = Real(0.0)
-            contact_normal[e] = zero
+            for c in range(width):
+                history[e, c] = Real(0.0)

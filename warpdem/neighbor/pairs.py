@@ -6,7 +6,8 @@ Invariants:
   so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
 - Storage: row i's pairs are the entries [start[i], start[i] + count[i]) of flat entry arrays
-  (partner row, partner pid, shear force, rolling and twisting moments, last normal); after a
+  (partner row, partner pid, and the contact law's history block: ``history_width`` float64
+  values per entry, whose layout only the law knows, warpdem/contact/model.py); after a
   build the rows are laid out in ascending pid, the order the force kernel walks them, so a
   step streams the history once with no unused slots.
 - History of a pair lives in the entry of its lower-pid particle; ghost rows receive their
@@ -34,17 +35,9 @@ from warpdem.types import Real, Vec3
 
 log = logging.getLogger(__name__)
 
-HISTORY_FIELDS = {
-    "partner_pid": wp.int64,
-    "shear": Vec3,
-    "rolling": Vec3,
-    "twisting": Real,
-    "contact_normal": Vec3,
-}
-"""Per-pair arrays that carry contact history (they move with a migrating particle)."""
-
-ENTRY_FIELDS = {"partner_row": wp.int32, **HISTORY_FIELDS}
-"""Per-pair arrays of a contact store: the partner's row (rebuilt by every build) and history."""
+CARRIED = ("partner_pid", "history")
+"""Per-entry arrays that travel with a row (migration, ghosts, checkpoints): the partner's pid
+(the key) and the law's history block."""
 
 
 def write_back(array: wp.array, host: np.ndarray) -> None:
@@ -71,20 +64,27 @@ def entry_index(start: np.ndarray, count: np.ndarray):
 
 
 class ContactStore:
-    """Pair entries of one rank in compressed rows (see the module invariants)."""
+    """Pair entries of one rank in compressed rows (see the module invariants).
 
-    def __init__(self, device: str):
+    Args:
+        device: Warp device.
+        history_width: float64 values of history per entry (the contact law's).
+    """
+
+    def __init__(self, device: str, history_width: int):
         self.device = device
+        self.history_width = int(history_width)
         self.start = wp.zeros(0, dtype=wp.int32, device=device)
         self.count = wp.zeros(0, dtype=wp.int32, device=device)
-        self.entries = {name: wp.zeros(0, dtype=dtype, device=device)
-                        for name, dtype in ENTRY_FIELDS.items()}
+        self.partner_row = wp.zeros(0, dtype=wp.int32, device=device)
+        self.partner_pid = wp.zeros(0, dtype=wp.int64, device=device)
+        self.history = wp.zeros((0, self.history_width), dtype=Real, device=device)
         self.used = 0
         """Entries in use (rows point into [0, used))."""
 
     @property
     def entry_capacity(self) -> int:
-        return self.entries["partner_pid"].shape[0]
+        return self.partner_pid.shape[0]
 
     def reserve_rows(self, capacity: int) -> None:
         """Room for ``capacity`` rows, keeping the rows' starts and counts."""
@@ -102,11 +102,17 @@ class ContactStore:
         if count <= self.entry_capacity:
             return
         capacity = grow_capacity(count, self.entry_capacity)
-        for name, dtype in ENTRY_FIELDS.items():
-            new = wp.zeros(capacity, dtype=dtype, device=self.device)
-            if keep and self.used:
-                wp.copy(new, self.entries[name], count=self.used)
-            self.entries[name] = new
+        used = self.used if keep else 0
+        for name in ("partner_row", "partner_pid"):
+            old = getattr(self, name)
+            new = wp.zeros(capacity, dtype=old.dtype, device=self.device)
+            if used:
+                wp.copy(new, old, count=used)
+            setattr(self, name, new)
+        history = wp.zeros((capacity, self.history_width), dtype=Real, device=self.device)
+        if used:
+            wp.copy(history, self.history, count=used * self.history_width)
+        self.history = history
 
     def clear(self) -> None:
         """No row has entries."""
@@ -114,7 +120,7 @@ class ContactStore:
         self.used = 0
 
     def arrays(self) -> list[wp.array]:
-        return [self.start, self.count, *self.entries.values()]
+        return [self.start, self.count, self.partner_row, self.partner_pid, self.history]
 
 
 class NeighborList:
@@ -127,10 +133,21 @@ class NeighborList:
             before it regrows).
         skin: Verlet skin [m].
         device: Warp device.
+        history: the contact law's history fields (warpdem/contact/model.py HistoryField):
+            their widths size the block, their names only label views (``history``).
     """
 
-    def __init__(self, comm: MPI.Comm, capacity: int, slots: int, skin: float, device: str):
+    def __init__(self, comm: MPI.Comm, capacity: int, slots: int, skin: float, device: str,
+                 history: tuple):
         self.comm = comm
+        self.layout = {}
+        column = 0
+        for f in history:
+            self.layout[f.name] = slice(column, column + f.width)
+            column += f.width
+        self.history_width = column
+        self.version = 0
+        """Bumped whenever an array a step reads is replaced or its rows change."""
         self.device = device
         self.skin = float(skin)
         self.slots = max(1, int(slots))
@@ -150,8 +167,8 @@ class NeighborList:
         self.pair_torque_a = wp.zeros(0, dtype=Vec3, device=device)
         self.pair_torque_b = wp.zeros(0, dtype=Vec3, device=device)
         self.pair_value = wp.zeros(0, dtype=Real, device=device)
-        self.current = ContactStore(device)
-        self.spare = ContactStore(device)
+        self.current = ContactStore(device, self.history_width)
+        self.spare = ContactStore(device, self.history_width)
         self.build_row = None
         self.build_pid = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
@@ -161,7 +178,7 @@ class NeighborList:
     @property
     def partner_row(self) -> wp.array:
         """Partner row of every entry of the current list."""
-        return self.current.entries["partner_row"]
+        return self.current.partner_row
 
     @property
     def partner_count(self) -> wp.array:
@@ -189,12 +206,14 @@ class NeighborList:
         self.cell_of = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         self.cell_items = wp.zeros(new_capacity, dtype=wp.int32, device=self.device)
         self.capacity = new_capacity
+        self.version += 1
 
     def clear(self) -> None:
         """Forget every pair and its history (a new particle set)."""
         self.current.clear()
         self.spare.clear()
         self.rows = 0
+        self.version += 1
 
     def _reserve_cells(self, cells: int) -> None:
         if cells <= self.cell_capacity:
@@ -272,11 +291,8 @@ class NeighborList:
             kernels.compact_pairs,
             dim=total,
             inputs=[self.build_row, self.build_pid, new.count, new.start, old.start, old.count,
-                    old.entries["partner_pid"], old.entries["shear"], old.entries["rolling"],
-                    old.entries["twisting"], old.entries["contact_normal"]],
-            outputs=[new.entries["partner_row"], new.entries["partner_pid"],
-                     new.entries["shear"], new.entries["rolling"], new.entries["twisting"],
-                     new.entries["contact_normal"]],
+                    old.partner_pid, old.history],
+            outputs=[new.partner_row, new.partner_pid, new.history],
             device=self.device,
         )
         self.current, self.spare = new, old
@@ -285,12 +301,13 @@ class NeighborList:
         if self.gather:
             self._index_incoming(total)
         self.builds += 1
+        self.version += 1
 
     def _index_incoming(self, total: int) -> None:
         """Gather form: row j's incoming entries (the pairs that lower-pid rows list with j),
         ascending in the listing row's pid, and room for per-entry results."""
         used = self.current.used
-        partner = self.current.entries["partner_row"].numpy()[:used]
+        partner = self.current.partner_row.numpy()[:used]
         # entries lie in ascending pid of their row, so a stable sort keeps that order
         entry = np.argsort(partner, kind="stable").astype(np.int32)
         count = np.bincount(partner, minlength=total).astype(np.int32)
@@ -307,15 +324,18 @@ class NeighborList:
             self.pair_value = wp.zeros(capacity, dtype=Real, device=device)
 
     def history(self, name: str) -> np.ndarray:
-        """Host copy of the current field ``name`` of ENTRY_FIELDS padded per row:
-        [row, k] is row's k-th partner in pid order (zero past its count)."""
-        return self.host_rows(np.arange(self.rows), fields=(name,))[name]
+        """Host copy of the history field ``name`` (or ``partner_pid``) padded per row:
+        [row, k, ...] is the row's k-th partner in pid order (zero past its count)."""
+        rows = self.host_rows(np.arange(self.rows))
+        if name in CARRIED:
+            return rows[name]
+        values = rows["history"][:, :, self.layout[name]]
+        return values[:, :, 0] if values.shape[2] == 1 else values
 
-    def host_rows(self, rows: np.ndarray, width: int | None = None,
-                  fields=tuple(HISTORY_FIELDS)) -> dict[str, np.ndarray]:
+    def host_rows(self, rows: np.ndarray, width: int | None = None) -> dict[str, np.ndarray]:
         """Copies of the rows ``rows`` as padded [row, k] arrays of ``width`` (default: the
-        scratch width) columns, plus their ``partner_count``: the form migration, ghost
-        creation and checkpoints carry."""
+        scratch width) columns (CARRIED: partner pids, history blocks), plus their
+        ``partner_count``: the form migration, ghost creation and checkpoints carry."""
         rows = np.asarray(rows, dtype=np.int64)
         store = self.current
         count = store.count.numpy()[rows].copy()
@@ -323,8 +343,8 @@ class NeighborList:
         width = self.slots if width is None else width
         at, column, entry = entry_index(start, count)
         out = {}
-        for name in fields:
-            values = store.entries[name].numpy()
+        for name in CARRIED:
+            values = getattr(store, name).numpy()
             padded = np.zeros((len(rows), width) + values.shape[1:], dtype=values.dtype)
             padded[at, column] = values[entry]
             out[name] = padded
@@ -341,21 +361,26 @@ class NeighborList:
         width = data["partner_pid"].shape[1]
         if width > self.slots or start + rows > self.capacity:
             self.reserve(max(self.capacity, start + rows), width)
+        if data["history"].shape[2] != self.history_width:
+            raise ValueError(f"history blocks of {data['history'].shape[2]} values, this "
+                             f"contact law keeps {self.history_width}")
         store = self.current
         at, column, _ = entry_index(np.zeros(rows), count)
         base = store.used
         added = len(at)
         store.reserve_entries(base + added, keep=True)
-        for name in HISTORY_FIELDS:
-            host = store.entries[name].numpy()
+        for name in CARRIED:
+            array = getattr(store, name)
+            host = array.numpy()
             host[base:base + added] = data[name][at, column]
-            write_back(store.entries[name], host)
+            write_back(array, host)
         for name, values in (("start", base + row_offsets(count)), ("count", count)):
             array = getattr(store, name)
             host = array.numpy()
             host[start:start + rows] = values
             write_back(array, host)
         store.used = base + added
+        self.version += 1
 
     def arrays(self) -> list[wp.array]:
         """Every Warp array held (for memory accounting)."""

@@ -1,6 +1,6 @@
 """Cartesian decomposition of the box over the ranks, halo (ghost) exchange and migration.
 
-Invariants (DESIGN.md section 3):
+Invariants (docs/design.md, docs/parallel.md):
 - The box interior is split into ``MPI.Compute_dims(P, 3)`` slabs per axis at fixed fractions of
   the current wall box, so subdomains move with the walls. The owner of a particle is a pure
   function of its position and the box, evaluated identically on every rank.
@@ -82,7 +82,7 @@ class Domain:
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
-        """Of those, particles that carried non-zero shear history."""
+        """Of those, particles that carried non-zero contact history."""
 
     def close(self) -> None:
         self.cart.Free()
@@ -153,7 +153,7 @@ class Domain:
             self.migrated += len(go_down) + len(go_up)
             for packet in (packets.get(lower_rank), packets.get(upper_rank)):
                 if packet is not None and len(packet["pid"]):
-                    loaded = np.abs(packet["shear"]).reshape(len(packet["pid"]), -1).max(axis=1)
+                    loaded = np.abs(packet["history"]).reshape(len(packet["pid"]), -1).max(axis=1)
                     self.migrated_with_history += int(np.count_nonzero(loaded))
             if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
                 continue

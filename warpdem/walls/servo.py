@@ -128,6 +128,16 @@ class WallServo:
         self.upper -= inward[1::2]
         self.velocity = inward / dt
 
+    @classmethod
+    def from_state(cls, state: dict, stress_damping: float, memory: float,
+                   max_velocity: float) -> "WallServo":
+        """The servo a ``state()`` describes (a restart), with these settings."""
+        servo = cls(state["lower"], state["upper"], stress_damping, memory, max_velocity)
+        for name in ("previous", "goal", "strain_rate", "current_rate", "ramp_steps"):
+            getattr(servo, name)[:] = state[name]
+        servo.control = [AxisControl(int(v)) for v in state["control"]]
+        return servo
+
     def state(self) -> dict:
         """Servo state for checkpoints."""
         return {"lower": self.lower.copy(), "upper": self.upper.copy(),

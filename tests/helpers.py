@@ -1,20 +1,25 @@
-"""Helpers shared by tests/ and mpi/: tiny scenes and collective assertions."""
+"""Helpers shared by tests/, mpi/ and the developer scripts: tiny scenes and collective
+assertions (not shipped in the package)."""
 
 import numpy as np
 from mpi4py import MPI
 
+from warpdem.config import MaterialConfig
 from warpdem.simulation import Simulation
 
 
 def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2,
           damping=0.0, comm=None, slots=16, velocities=None, angular_velocities=None,
-          lower=None, upper=None, pair_sum="auto") -> Simulation:
-    """A Simulation of the given spheres in a box (far walls unless ``lower``/``upper``)."""
+          lower=None, upper=None, pair_sum="auto", **material) -> Simulation:
+    """A Simulation of the given spheres in a box (far walls unless ``lower``/``upper``);
+    frictionless springs without rolling resistance unless ``material`` keys say otherwise."""
     radii = np.asarray(radii, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64)
     lower = -np.full(3, box) if lower is None else np.asarray(lower, dtype=np.float64)
     upper = np.full(3, box) if upper is None else np.asarray(upper, dtype=np.float64)
-    sim = Simulation(comm or MPI.COMM_SELF, young, density, lower, upper,
+    keys = {"young_modulus": young, "density": density, "stiffness_ratio": 0.0,
+            "friction_angle_deg": 0.0, "rolling_stiffness": 0.0, **material}
+    sim = Simulation(comm or MPI.COMM_SELF, MaterialConfig(**keys), lower, upper,
                      skin=skin_ratio * float(radii.mean()), damping=damping, slots=slots,
                      force_scale=young * float(radii.mean()) ** 2, pair_sum=pair_sum)
     sim.load(np.arange(len(radii), dtype=np.int64), positions, radii,

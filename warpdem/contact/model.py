@@ -1,0 +1,100 @@
+"""What a contact law declares, once, and what the rest of the code reads from it.
+
+A law (warpdem/contact/linear.py, warpdem/contact/hertz_mindlin.py, registered in
+warpdem/contact/registry.py) declares:
+- its constants: one Warp struct built from ``material.*`` by ``build_params`` (which also
+  checks the law's own keys, with one-line ConfigErrors, in ``check``);
+- its per-pair history: named fields of ``width`` float64 values each, stored together as one
+  opaque block of ``history_width`` values per pair entry. The neighbour store, migration,
+  ghost creation, checkpoints and VTU frames move and copy that block by partner pid and never
+  look inside it; only the law's functions read its layout;
+- its Warp functions with the fixed signatures below, from which warpdem/contact/kernels.py
+  builds the force, diagnostics and output kernels of that law:
+  - ``pair(a, b, k, position, velocity, angular_velocity, radius, params, history)`` ->
+    PairResult: the force on b and both torques of the pair in entry k, updating its history
+    (cleared when the pair opens);
+  - ``forces(a, b, k, position, radius, params, history)`` -> ContactForces: the normal force
+    and the stored tangential force of entry k from the current positions (diagnostics, VTU);
+  - ``wall(radius, overlap, params)`` -> wp.vec2d: (normal force [N], tangent stiffness
+    dF/du [N/m]) of a sphere on a frictionless plane (walls and the servo's stiffness sum);
+- its time step scale (``time_step``, multiplied by run.dt_factor) and the typical wall
+  stiffness that sets the fixed-point resolution of the wall stiffness sums.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import warp as wp
+
+from warpdem.types import Real, Vec3
+
+
+@dataclass(frozen=True)
+class HistoryField:
+    """One named part of a pair's history block."""
+
+    name: str
+    width: int
+    """float64 values (1: a scalar, 3: a vector)."""
+    carry: str
+    """How the law carries it from step to step: 'tangent' (rotated into the new tangent
+    plane, warpdem/contact/laws.py rotate_history), 'axial' (a scalar about the normal, kept),
+    'normal' (the last contact normal; non-zero marks a touching pair)."""
+    doc: str
+    output: str | None = None
+    """Name of the VTU cell array holding its magnitude per contact (None: not written)."""
+
+
+@wp.struct
+class PairResult:
+    """Force on b (a gets the opposite) and the torques on a and b of one touching pair."""
+
+    touching: int
+    force: Vec3
+    torque_a: Vec3
+    torque_b: Vec3
+
+
+@wp.struct
+class ContactForces:
+    """Normal force [N] (0 when open) and stored tangential force [N] of one pair entry."""
+
+    normal: Real
+    tangential: Vec3
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """A declared contact law (see the module notes)."""
+
+    name: str
+    doc: str
+    history: tuple[HistoryField, ...]
+    params_type: type
+    pair: object
+    forces: object
+    wall: object
+    check: Callable
+    """check(material): ConfigError naming the first bad key of this law."""
+    build_params: Callable
+    """build_params(material, dt) -> params_type instance."""
+    time_step: Callable
+    """time_step(material, r_min) -> the critical step scale [s] (times run.dt_factor)."""
+    stiffness_scale: Callable
+    """stiffness_scale(material, r_mean) -> a typical wall stiffness [N/m]."""
+    mean_pair_stiffness: Callable | None = None
+    """mean_pair_stiffness(material, r_mean) -> (k_n [N/m], k_s / k_n [-]) of two spheres of
+    the mean radius, for Chang's model and E / Y (None: not a linear spring law)."""
+
+    @property
+    def history_width(self) -> int:
+        """float64 values per pair entry."""
+        return sum(f.width for f in self.history)
+
+    def layout(self) -> dict[str, slice]:
+        """Columns of each history field in the block."""
+        out, start = {}, 0
+        for f in self.history:
+            out[f.name] = slice(start, start + f.width)
+            start += f.width
+        return out

@@ -1,0 +1,184 @@
+"""The spring part shared by both laws: incremental tangential force with a Coulomb cap, rolling
+and twisting springs (paper section 2.1, eqs. 2, 3, 6), and their history.
+
+A law gives ``stiffness(r_a, r_b, overlap, params) -> wp.vec2d(F_n [N], k_t [N/m])``;
+``spring_pair`` and ``spring_forces`` turn it into the ``pair`` and ``forces`` functions of
+warpdem/contact/model.py. The rolling and twisting stiffnesses are alpha_r R_a R_b k_t and
+alpha_tw R_a R_b k_t (eq. 6, with the law's current k_t). A spring law's params struct holds
+a SpringParams named ``springs`` (filled by ``spring_params``).
+"""
+
+import math
+
+from typing import Any
+
+import warp as wp
+
+from warpdem.contact.laws import (
+    rolling_incremental,
+    rotate_history,
+    tangential_incremental,
+    twisting_incremental,
+)
+from warpdem.contact.model import ContactForces, HistoryField, PairResult
+from warpdem.types import Real, Vec3
+
+SPRING_HISTORY = (
+    HistoryField("shear", 3, "tangent", "Tangential (shear) force F_s [N]"),
+    HistoryField("rolling", 3, "tangent", "Rolling moment M_r [N m]", output="rolling_moment"),
+    HistoryField("twisting", 1, "axial", "Twisting moment M_t about the normal [N m]"),
+    HistoryField("contact_normal", 3, "normal", "Unit normal a -> b of the last step [-]"),
+)
+"""History of the spring laws, in block order (columns 0-2, 3-5, 6, 7-9)."""
+
+@wp.struct
+class SpringParams:
+    """Constants of the springs in the current phase."""
+
+    tan_friction: Real
+    """tan(phi) [-]."""
+    rolling_stiffness: Real
+    """alpha_r [-]; 0 turns rolling resistance off."""
+    rolling_plastic: Real
+    """eta_r [-]; < 0 disables the plastic rolling cap."""
+    twisting_stiffness: Real
+    """alpha_tw [-]; 0 turns twisting resistance off."""
+    dt: Real
+    """Time step [s]."""
+
+
+def spring_params(material, dt: float) -> SpringParams:
+    """SpringParams from ``material.*`` and the time step [s]."""
+    params = SpringParams()
+    params.tan_friction = math.tan(math.radians(material.friction_angle_deg))
+    params.rolling_stiffness = float(material.rolling_stiffness)
+    plastic = material.rolling_plastic_coefficient
+    params.rolling_plastic = -1.0 if math.isinf(plastic) else float(plastic)
+    params.twisting_stiffness = float(material.twisting_stiffness)
+    params.dt = float(dt)
+    return params
+
+
+SHEAR = wp.constant(0)
+ROLLING = wp.constant(3)
+TWISTING = wp.constant(6)
+NORMAL = wp.constant(7)
+WIDTH = wp.constant(10)
+
+
+@wp.func
+def load_vector(history: wp.array2d(dtype=Real), k: int, column: int) -> Vec3:
+    return Vec3(history[k, column], history[k, column + 1], history[k, column + 2])
+
+
+@wp.func
+def store_vector(history: wp.array2d(dtype=Real), k: int, column: int, value: Vec3):
+    history[k, column] = value[0]
+    history[k, column + 1] = value[1]
+    history[k, column + 2] = value[2]
+
+
+def spring_pair(stiffness):
+    """The ``pair`` function of a spring law with this normal force and tangent stiffness."""
+
+    @wp.func
+    def pair(
+        a: int,
+        b: int,
+        k: int,
+        position: wp.array(dtype=Vec3),
+        velocity: wp.array(dtype=Vec3),
+        angular_velocity: wp.array(dtype=Vec3),
+        radius: wp.array(dtype=Real),
+        params: Any,
+        history: wp.array2d(dtype=Real),
+    ) -> PairResult:
+        zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
+        result = PairResult()
+        result.touching = 0
+        result.force = zero
+        result.torque_a = zero
+        result.torque_b = zero
+        springs = params.springs
+        dt = springs.dt
+        d = position[b] - position[a]
+        distance = wp.length(d)
+        overlap = radius[a] + radius[b] - distance
+        n_old = load_vector(history, k, NORMAL)
+        if overlap <= Real(0.0):
+            # clear the history once, when the contact opens (a stored normal marks a contact)
+            if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
+                for c in range(WIDTH):
+                    history[k, c] = Real(0.0)
+            return result
+        n = d * (Real(1.0) / distance)
+        law = stiffness(radius[a], radius[b], overlap, params)
+        fn = law[0]
+        ks = law[1]
+        w_a = angular_velocity[a]
+        w_b = angular_velocity[b]
+        # velocity of b relative to a at the contact point, which lies R - u/2 from each centre
+        # along n; with these branch vectors a rigid motion of the pair gives exactly zero
+        branch_a = (radius[a] - Real(0.5) * overlap) * n
+        branch_b = -(radius[b] - Real(0.5) * overlap) * n
+        v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
+        du = (v_rel - wp.dot(v_rel, n) * n) * dt
+        spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
+        fs_old = load_vector(history, k, SHEAR)
+        mr_old = load_vector(history, k, ROLLING)
+        if wp.dot(n_old, n_old) > Real(0.0):
+            fs_old = rotate_history(fs_old, n_old, n, spin_dt)
+            mr_old = rotate_history(mr_old, n_old, n, spin_dt)
+        fs = tangential_incremental(fs_old, du, ks, springs.tan_friction * fn)
+        rotation = (w_b - w_a) * dt
+        twist_angle = wp.dot(rotation, n)
+        moment = zero
+        mt = Real(0.0)
+        if springs.rolling_stiffness > Real(0.0):
+            kr = springs.rolling_stiffness * radius[a] * radius[b] * ks
+            limit = Real(-1.0)
+            if springs.rolling_plastic >= Real(0.0):
+                limit = springs.rolling_plastic * wp.min(radius[a], radius[b]) * fn
+            moment = rolling_incremental(mr_old, rotation - twist_angle * n, kr, limit)
+        if springs.twisting_stiffness > Real(0.0):
+            ktw = springs.twisting_stiffness * radius[a] * radius[b] * ks
+            mt = twisting_incremental(history[k, TWISTING], twist_angle, ktw)
+        store_vector(history, k, SHEAR, fs)
+        store_vector(history, k, ROLLING, moment)
+        history[k, TWISTING] = mt
+        store_vector(history, k, NORMAL, n)
+        # force on b; a gets the opposite. Torques about the centres act at the contact point.
+        f_b = fn * n + fs
+        m_total = moment + mt * n
+        result.touching = 1
+        result.force = f_b
+        result.torque_a = wp.cross(branch_a, -f_b) - m_total
+        result.torque_b = wp.cross(branch_b, f_b) + m_total
+        return result
+
+    return pair
+
+
+def spring_forces(stiffness):
+    """The ``forces`` function of a spring law: F_n from the current overlap, stored F_s."""
+
+    @wp.func
+    def forces(
+        a: int,
+        b: int,
+        k: int,
+        position: wp.array(dtype=Vec3),
+        radius: wp.array(dtype=Real),
+        params: Any,
+        history: wp.array2d(dtype=Real),
+    ) -> ContactForces:
+        out = ContactForces()
+        out.normal = Real(0.0)
+        out.tangential = Vec3(Real(0.0), Real(0.0), Real(0.0))
+        overlap = radius[a] + radius[b] - wp.length(position[b] - position[a])
+        if overlap > Real(0.0):
+            out.normal = stiffness(radius[a], radius[b], overlap, params)[0]
+            out.tangential = load_vector(history, k, SHEAR)
+        return out
+
+    return forces

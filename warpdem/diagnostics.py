@@ -1,0 +1,82 @@
+"""Global, decomposition-independent diagnostics of a Simulation (collective): the contact
+force sums per particle (the law's force kernels, warpdem/contact/kernels.py), then pid-ordered
+exact sums (warpdem/parallel/reduce.py)."""
+
+import math
+
+import numpy as np
+import warp as wp
+from mpi4py import MPI
+
+from warpdem.contact.kernels import gather_contacts
+from warpdem.parallel.reduce import max_all, ordered_sum
+
+
+def measure_contacts(sim) -> None:
+    """Fill the particles' contact_force_sum and contact_number from the current state."""
+    p = sim.particles
+    nl = sim.neighbor
+    if sim.domain.send_lists:
+        # ghosts must be at the owned rows' time level (idempotent: the next step repeats it)
+        sim.domain.refresh_ghosts(p)
+    lists = [nl.partner_row, nl.row_start, nl.partner_count]
+    history = nl.current.history
+    outputs = [p.contact_force_sum, p.contact_number]
+    if sim.pair_gather:
+        wp.launch(sim.kernels.measure_pairs, dim=p.total_count,
+                  inputs=[p.position, p.radius, *lists, sim.params, history],
+                  outputs=[nl.pair_value], device=sim.device)
+        wp.launch(gather_contacts, dim=p.owned_count,
+                  inputs=[nl.row_start, nl.partner_count, nl.incoming_start, nl.incoming_count,
+                          nl.incoming_entry, nl.pair_value],
+                  outputs=outputs, device=sim.device)
+    else:
+        p.contact_force_sum.zero_()
+        p.contact_number.zero_()
+        wp.launch(sim.kernels.measure_contacts, dim=p.total_count,
+                  inputs=[nl.visit, p.position, p.radius, *lists, sim.params, history],
+                  outputs=outputs, device=sim.device)
+
+
+def diagnostics(sim) -> dict:
+    """Diagnostics of the last step.
+
+    unbalanced_force: mean |net force| over particles / mean |contact force| over sphere
+    contacts (YADE's unbalancedForce without walls in the denominator);
+    coordination_number: 2 contacts / particles; kinetic_energy: translational plus
+    rotational [J]; solid_volume [m^3]; radius_mean, radius_min, radius_max [m].
+    """
+    measure_contacts(sim)
+    pid = sim.owned("pid")
+    f = sim.owned("force")
+    v = sim.owned("velocity")
+    w = sim.owned("angular_velocity")
+    m = sim.owned("mass")
+    inertia = sim.owned("inertia")
+    r = sim.owned("radius")
+    columns = np.column_stack([
+        np.linalg.norm(f, axis=1),
+        sim.owned("contact_force_sum"),
+        sim.owned("contact_number").astype(np.float64),
+        0.5 * m * np.einsum("ij,ij->i", v, v) + 0.5 * inertia * np.einsum("ij,ij->i", w, w),
+        4.0 / 3.0 * np.pi * r**3,
+        r,
+    ])
+    comm = sim.comm
+    sums = ordered_sum(comm, pid, columns)
+    n = comm.allreduce(len(pid), op=MPI.SUM)
+    contacts2 = sums[2]
+    mean_contact = sums[1] / contacts2 if contacts2 > 0 else 0.0
+    unbalanced = (sums[0] / n) / mean_contact if mean_contact > 0 else 1.0
+    r_min = comm.allreduce(float(r.min()) if len(r) else math.inf, op=MPI.MIN)
+    r_max = max_all(comm, float(r.max()) if len(r) else 0.0)
+    return {"unbalanced_force": unbalanced, "coordination_number": contacts2 / n,
+            "kinetic_energy": sums[3], "solid_volume": sums[4], "particles": n,
+            "radius_mean": sums[5] / n, "radius_min": r_min, "radius_max": r_max}
+
+
+def escaped(sim, margin: float) -> int:
+    """Number of particles whose centre is more than ``margin`` [m] outside the walls."""
+    x = sim.owned("position")
+    out = np.any((x < sim.walls.lower - margin) | (x > sim.walls.upper + margin), axis=1)
+    return int(sim.comm.allreduce(int(out.sum()), op=MPI.SUM))
