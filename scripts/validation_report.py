@@ -3,17 +3,21 @@
     mpirun -n 2 python scripts/validation_report.py --output-dir runs/validation \
         --report docs/validation.md
 
-Runs, in-process on all ranks (prepared samples reused where the settings allow, as `sweep`),
-each stage at its own resolution (STAGES; a finished test is skipped on a rerun):
-- studies: the paper's parametric studies (Figures 6, 7, 9, 11) over Y/sigma_r, alpha, phi and
-  alpha_r, at reduced resolution (preset quick: 2,000 particles, I = 1e-3);
-- calibration: phi and alpha_r against the experiment's five angles (phi_m at 100 and 500 kPa,
-  psi at 100, 300 and 500 kPa; the experiment gives no E or nu, so alpha and Y keep their
-  Table 1 values), one parameter set for all pressures (warpdem/apps/calibrate.py), 10,000
-  particles at I = 1e-3;
-- table1: triaxial compression and extension at 100, 300 and 500 kPa with the calibrated phi
-  and alpha_r at the paper's conditions (10,000 particles, 7.3 /s, I = 1e-4, to 20 %), and the
+Runs, in-process on all ranks, each stage a set of triaxial tests in its own directory under
+--output-dir, named as ``sweep`` names them (a finished test, one with summary.json, is read
+back, so a rerun resumes and tests run by hand with the same settings count):
+- table1/: the paper's Table 1 parameters (preset paper) at its conditions (10,000 particles,
+  7.3 /s, I = 1.1e-4, to 20 %), compression and extension at 100, 300 and 500 kPa, and the
   Mohr-Coulomb envelope of the compression peaks (Figure 14);
+- calibration/: phi and alpha_r against the experiment's five angles (phi_m at 100 and 500 kPa,
+  psi at 100, 300 and 500 kPa; the experiment gives no E or nu, so alpha and Y keep their
+  Table 1 values), one parameter set for all pressures (warpdem/apps/calibrate.py, as
+  ``warpdem calibrate`` runs it: tests in calibration/tests/), 10,000 particles at I = 1.1e-3,
+  a budget of 27 tests;
+- verification/: the calibration's best set, rounded to 0.001 deg and 1e-4, at the paper's
+  conditions in compression at 100, 300 and 500 kPa;
+- studies/: the paper's parametric studies (Figures 6, 7, 9, 11) over Y/sigma_r, alpha, phi
+  and alpha_r, at reduced resolution (preset quick: 2,000 particles, I = 1e-3);
 then writes the tables and figures (``--report`` markdown, figures beside it in a folder).
 ``--preset tiny`` runs every stage at the tiny preset in about a minute (used in CI);
 ``--report-only`` writes the report from the tests finished so far (missing ones: n/a).
@@ -27,6 +31,10 @@ from pathlib import Path
 
 REFERENCE = Path(__file__).resolve().parents[1] / "docs" / "reference" / "chende-sand.json"
 """The paper's Chende sand values (its Tables 1 and 3, section 5)."""
+CALIBRATION_BUDGET = 27
+"""Tests of the calibration stage (nine parameter sets at three pressures)."""
+VERIFY_DECIMALS = {"material.friction_angle_deg": 3, "material.rolling_stiffness": 4}
+"""Decimals the calibrated values keep in the verification tests."""
 CHENDE_TARGETS = ["peak_friction_angle_deg@100e3=36.2", "peak_friction_angle_deg@500e3=34.7",
                   "dilatancy_angle_deg@100e3=12.8", "dilatancy_angle_deg@300e3=10.1",
                   "dilatancy_angle_deg@500e3=9.7"]
@@ -52,6 +60,7 @@ STAGES = {
     "studies": ("quick", []),
     "calibration": ("paper", ["test.strain_rate=73.0"]),
     "table1": ("paper", []),
+    "verification": ("paper", []),
 }
 """Per stage: (preset, settings) giving its resolution."""
 
@@ -86,7 +95,7 @@ def main(argv: list[str]) -> int:
     small = args.preset == "tiny"
     stages = {name: (args.preset, []) for name in STAGES} if args.preset else STAGES
     out = Path(args.output_dir)
-    runner = sweep.TestRunner(comm)
+    runner = sweep.group_runner(comm, comm.size)  # prepared samples shared by the stages
     base_sets = list(args.set)
     results: dict = {"preset": args.preset, "stages": stages, "ranks": comm.size,
                      "studies": {}}
@@ -95,16 +104,19 @@ def main(argv: list[str]) -> int:
         preset, sets = stages[stage]
         return preset, sets + base_sets
 
-    def run(stage: str, name: str, sets: list[str]) -> dict:
+    def run_stage(stage: str, directory: str, sets: list[str], vary: list) -> list[dict]:
+        """The tests of one stage (sweep naming), run unless --report-only; their rows."""
         preset, stage_set = stage_sets(stage)
-        config = load_config(None, preset, stage_set + sets)
-        directory = out / name
-        summary_path = directory / "summary.json"
-        if summary_path.is_file():
-            return json.loads(summary_path.read_text())
-        if args.report_only:
-            return dict(MISSING)
-        return runner.run(config, directory)
+        tests = sweep.plan({"config": None, "preset": preset, "set": stage_set + sets}, vary,
+                           False)
+        if not args.report_only:
+            return sweep.run_sweep(comm, tests, out / directory, None, runner)
+        rows = []
+        for test in tests:
+            path = out / directory / test["name"] / "summary.json"
+            summary = json.loads(path.read_text()) if path.is_file() else dict(MISSING)
+            rows.append({"name": test["name"], **test["values"], **summary})
+        return rows
 
     reference = json.loads(REFERENCE.read_text()) if REFERENCE.is_file() else None
     preset, sets = stage_sets("calibration")
@@ -117,54 +129,51 @@ def main(argv: list[str]) -> int:
     if args.report_only:
         results["calibration"] = json.loads(saved.read_text())
     else:
-        def evaluate(parameter_sets: list[dict]) -> list[dict]:
-            out_rows = []
-            for params in parameter_sets:
-                assigned = [f"{k}={v!r}" for k, v in params.items()]
-                row = {}
-                for t in targets:
-                    name = "calibration/" + calibrate.test_name(params, t.pressure)
-                    summary = run("calibration", name, assigned + [
-                        f"test.confining_pressure={t.pressure!r}"])
-                    row[t.label] = summary[t.name]
-                out_rows.append(row)
-            return out_rows
+        pressures = sorted({t.pressure for t in targets})
 
-        pressures_used = len({t.pressure for t in targets})
-        cal = calibrate.calibrate(targets, free, pressures_used * (3 if small else 12), evaluate)
+        def configs(params: dict) -> list:
+            assigned = [f"{k}={v!r}" for k, v in params.items()]
+            return [load_config(None, preset, sets + assigned +
+                                [f"test.confining_pressure={p!r}"]) for p in pressures]
+
+        budget = len(pressures) * 3 if small else CALIBRATION_BUDGET
+        cal = calibrate.run_calibration(comm, configs, targets, free, budget, calibration_dir,
+                                        comm.size)
         results["calibration"] = {
             "targets": [vars(t) | {"label": t.label} for t in targets],
             "converged": cal["converged"], "reason": cal["reason"], "tests": cal["tests"],
             "history": cal["history"], **{k.split(".")[1]: v for k, v in cal["values"].items()}}
         if comm.rank == 0:
-            calibration_dir.mkdir(parents=True, exist_ok=True)
             saved.write_text(json.dumps(results["calibration"], indent=1, default=float))
-            calibrate.write_history(calibration_dir / "calibration.csv", cal["history"])
     cal = results["calibration"]
-    calibrated = [f"material.friction_angle_deg={cal['friction_angle_deg']!r}",
-                  f"material.rolling_stiffness={cal['rolling_stiffness']!r}"]
+    calibrated = [f"{key}={round(cal[key.split('.')[1]], decimals)!r}"
+                  for key, decimals in VERIFY_DECIMALS.items()]
+    results["calibrated_sets"] = calibrated
     pressures = [100e3, 300e3] if small else [100e3, 300e3, 500e3]
+    p_vary = ("test.confining_pressure", pressures)
+    rows = run_stage("table1", "table1", [], [("test.mode", ["compression", "extension"]),
+                                               p_vary])
     for mode in ("compression", "extension"):
-        rows = []
-        for p in pressures:
-            name = f"table1_{mode}/test.confining_pressure={p}"
-            rows.append({"name": name, "test.confining_pressure": p,
-                         **run("table1", name, calibrated + [f"test.confining_pressure={p!r}",
-                                                             f"test.mode={mode!r}"])})
-        results["studies"][f"table1_{mode}"] = {"key": "test.confining_pressure", "rows": rows}
-    # the studies last: the table1 tests depend on the calibration and cost the most
+        results["studies"][f"table1_{mode}"] = {
+            "key": "test.confining_pressure", "rows": [r for r in rows if r["test.mode"] == mode]}
+    results["studies"]["verification"] = {
+        "key": "test.confining_pressure",
+        "rows": run_stage("verification", "verification", calibrated, [p_vary])}
+    # the studies last: they are at reduced resolution
     for study, (key, values, fixed) in studies(small).items():
-        rows = []
-        for value in values:
-            sets = [f"{k}={v!r}" for k, v in fixed.items() if k != key] + [f"{key}={value!r}"]
-            name = f"{study}/{key}={value}"
-            rows.append({"name": name, key: value, **run("studies", name, sets)})
-        results["studies"][study] = {"key": key, "rows": rows}
+        sets = [f"{k}={v!r}" for k, v in fixed.items() if k != key]
+        results["studies"][study] = {"key": key, "rows": run_stage(
+            "studies", f"studies/{study}", sets, [(key, values)])}
     if comm.rank == 0:
         (out / "results.json").write_text(json.dumps(results, indent=1, default=float))
         if args.report:
             write_report(Path(args.report), out, results, reference, start)
     return 0
+
+
+STUDY_DIRS = {"table1_compression": "table1", "table1_extension": "table1",
+              "verification": "verification"}
+"""Directories of the stages that are not under studies/."""
 
 
 def _mega(value):
@@ -175,6 +184,35 @@ def _fmt(value, digits=3):
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
     return f"{value:.{digits}g}"
+
+
+def _beside(title: str, rows: list[dict], reference: dict) -> list[str]:
+    """Compression angles of ``rows`` beside the paper's DEM and the experiment, and the
+    Mohr-Coulomb angle of their peaks."""
+    from warpdem.apps import sweep
+
+    tc = {r["test.confining_pressure"]: r for r in rows}
+    lines = [f"## {title}", "",
+             "| sigma_r | phi_m here | phi_m paper DEM | phi_m experiment | psi here | "
+             "psi paper DEM | psi experiment |", "|---|---|---|---|---|---|---|"]
+    for p, label in ((100e3, "100kPa"), (300e3, "300kPa"), (500e3, "500kPa")):
+        if p not in tc:
+            continue
+        ref = reference["triaxial_compression"][label]
+        dem, exp = ref.get("paper_dem", {}), ref.get("experiment", {})
+        lines.append(f"| {p / 1e3:g} kPa | {_fmt(tc[p]['peak_friction_angle_deg'])} | "
+                     f"{dem.get('peak_friction_angle_deg', 'n/a')} | "
+                     f"{exp.get('peak_friction_angle_deg', 'n/a')} | "
+                     f"{_fmt(tc[p]['dilatancy_angle_deg'])} | "
+                     f"{dem.get('dilatancy_angle_deg', 'n/a')} | "
+                     f"{exp.get('dilatancy_angle_deg', 'n/a')} |")
+    done = [r for r in tc.values() if r["peak_deviator_stress"] is not None]
+    if len(done) >= 2:
+        phi, _, _ = sweep.mohr_envelope(done)
+        mc = reference["triaxial_compression"]["mohr_coulomb_mean_friction_angle_deg"]
+        lines += ["", f"Mohr-Coulomb envelope of the {len(done)} compression peaks here: "
+                  f"{phi:.1f} deg (paper DEM {mc['paper_dem']}, experiment {mc['experiment']})."]
+    return lines + [""]
 
 
 def write_report(path: Path, out: Path, results: dict, reference, start) -> None:
@@ -203,10 +241,9 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
     lines.append("")
     for study, data in results["studies"].items():
         key, rows = data["key"], data["rows"]
-        sub = out / study
+        sub = out / STUDY_DIRS.get(study, f"studies/{study}")
         done = [r for r in rows if r["peak_friction_angle_deg"] is not None]
-        plots = sweep.write_sweep_plots(sub, [{**r, "name": r["name"].split("/", 1)[1]}
-                                              for r in done], [key]) if done else []
+        plots = sweep.write_sweep_plots(sub, done, [key]) if done and key != "none" else []
         lines += [f"## {study.replace('_', ' ')}", "",
                   f"| {key} | E [MPa] | E/Y | nu | Chang nu | phi_m [deg] | psi [deg] | "
                   "porosity |", "|---|---|---|---|---|---|---|---|"]
@@ -223,29 +260,9 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
             lines.append(f"![{study} {plot.stem}]({figures.name}/{target.name})")
         lines.append("")
     if reference is not None:
-        tc = {r["test.confining_pressure"]: r for r in
-              results["studies"]["table1_compression"]["rows"]}
-        lines += ["## Beside the paper", "",
-                  "| sigma_r | phi_m here | phi_m paper DEM | phi_m experiment | psi here | "
-                  "psi paper DEM | psi experiment |", "|---|---|---|---|---|---|---|"]
-        for p, label in ((100e3, "100kPa"), (300e3, "300kPa"), (500e3, "500kPa")):
-            if p not in tc:
-                continue
-            ref = reference["triaxial_compression"][label]
-            dem, exp = ref.get("paper_dem", {}), ref.get("experiment", {})
-            lines.append(f"| {p / 1e3:g} kPa | {_fmt(tc[p]['peak_friction_angle_deg'])} | "
-                         f"{dem.get('peak_friction_angle_deg', 'n/a')} | "
-                         f"{exp.get('peak_friction_angle_deg', 'n/a')} | "
-                         f"{_fmt(tc[p]['dilatancy_angle_deg'])} | "
-                         f"{dem.get('dilatancy_angle_deg', 'n/a')} | "
-                         f"{exp.get('dilatancy_angle_deg', 'n/a')} |")
-        if sum(r["peak_deviator_stress"] is not None for r in tc.values()) >= 2:
-            phi, _, _ = sweep.mohr_envelope([r for r in tc.values()
-                                               if r["peak_deviator_stress"] is not None])
-            mc = reference["triaxial_compression"]["mohr_coulomb_mean_friction_angle_deg"]
-            lines += ["", f"Mohr-Coulomb envelope of the compression peaks: {phi:.1f} deg "
-                      f"(paper DEM {mc['paper_dem']}, experiment {mc['experiment']})."]
-        lines.append("")
+        for stage, title in (("table1_compression", "Table 1 parameters beside the paper"),
+                             ("verification", "The calibrated set beside the experiment")):
+            lines += _beside(title, results["studies"][stage]["rows"], reference)
     cal = results["calibration"]
     labels = [t["label"] for t in cal["targets"]]
     lines += ["## Calibration against the experiment", "",
@@ -257,8 +274,8 @@ def write_report(path: Path, out: Path, results: dict, reference, start) -> None
               f"Result after {cal['tests']} tests: "
               f"{'converged' if cal['converged'] else 'not converged (' + cal['reason'] + ')'}"
               f", phi = {cal['friction_angle_deg']:.4g} deg, alpha_r = "
-              f"{cal['rolling_stiffness']:.4g} (Table 1: 22 deg, 0.6); the table1 tests use "
-              "these two values.", "",
+              f"{cal['rolling_stiffness']:.4g} (Table 1: 22 deg, 0.6); the verification tests "
+              f"use {', '.join(results['calibrated_sets'])}.", "",
               "| phi [deg] | alpha_r | " + " | ".join(labels) + " | S |",
               "|---|---|" + "---|" * len(labels) + "---|"]
     for h in cal["history"]:
