@@ -78,3 +78,16 @@ def test_mohr_coulomb_envelope_recovers_the_friction_angle():
             for s3 in (100e3, 300e3, 500e3)]
     phi, _, _ = mohr_envelope(rows)
     assert phi == pytest.approx(35.0, abs=1e-9)
+
+
+def test_plan_varies_the_hertz_mindlin_keys():
+    """sweep (and calibrate, which builds its tests the same way) vary the second law's keys;
+    a bad value is refused by the law's own check before anything runs."""
+    base = {"config": None, "preset": "tiny",
+            "set": ["material.contact_law=\"hertz_mindlin\""]}
+    tests = plan(base, parse_vary(["material.shear_modulus=10e9,29e9",
+                                   "material.poisson_ratio=0.2,0.3"]), True)
+    assert [(t["config"].material.shear_modulus, t["config"].material.poisson_ratio)
+            for t in tests] == [(10e9, 0.2), (29e9, 0.3)]
+    with pytest.raises(ConfigError, match="material.poisson_ratio"):
+        plan(base, parse_vary(["material.poisson_ratio=0.6"]), False)

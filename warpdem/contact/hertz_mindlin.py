@@ -17,6 +17,7 @@ import warp as wp
 from warpdem.contact.model import ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
+    SpringHistory,
     SpringParams,
     spring_forces,
     spring_pair,
@@ -88,7 +89,8 @@ def time_step(material, r_min: float, dt_factor: float) -> float:
 
 
 LAW = ContactLaw(
-    name="hertz_mindlin", doc=__doc__, history=SPRING_HISTORY, params_type=HertzMindlinParams,
+    name="hertz_mindlin", doc=__doc__, history=SPRING_HISTORY, history_type=SpringHistory,
+    params_type=HertzMindlinParams,
     pair=spring_pair(hertz_stiffness), forces=spring_forces(hertz_stiffness), wall=hertz_wall,
     check=check, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: moduli(material)[2] * r_mean)

@@ -4,7 +4,7 @@ axis-aligned planes), with exact wall sums.
 
 Row a's pairs are the entries [row_start[a], row_start[a] + partner_count[a]) of the flat
 pair arrays (compressed rows, laid out in visit order by the neighbour build); each entry has a
-row of the history block (``history_width`` float64 values), which only the law reads.
+history block (the law's ``history_type``), which only the law reads.
 
 Each pair is evaluated once per rank, in canonical orientation (a = lower pid, whose row holds
 the pair), so two ranks sharing a pair across a boundary compute bit-identical values. Every
@@ -55,6 +55,7 @@ def kernels_for(law: ContactLaw) -> LawKernels:
 
 def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel)
     Params = law.params_type
+    History = law.history_type
     pair_law, forces_law, wall_law = law.pair, law.forces, law.wall
 
     @wp.func
@@ -93,7 +94,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                 row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
                 owned_count: int, params: Params, wall_lo: Vec3, wall_hi: Vec3,
                 force_resolution: Real, stiffness_resolution: Real,
-                history: wp.array2d(dtype=Real), force: wp.array(dtype=Vec3),
+                history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
                 torque: wp.array(dtype=Vec3), wall_sum: wp.array(dtype=wp.int64)):
         """Scatter form (serial CPU order; see the module notes). Zero force and torque
         first."""
@@ -121,7 +122,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
                     partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
                     partner_count: wp.array(dtype=wp.int32), params: Params,
-                    history: wp.array2d(dtype=Real), pair_force: wp.array(dtype=Vec3),
+                    history: wp.array(dtype=History), pair_force: wp.array(dtype=Vec3),
                     pair_torque_a: wp.array(dtype=Vec3), pair_torque_b: wp.array(dtype=Vec3)):
         """Gather form, first pass: each row's pairs, results stored per entry (zero when
         open)."""
@@ -167,7 +168,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
     @wp.func
     def magnitude(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
                   radius: wp.array(dtype=Real), params: Params,
-                  history: wp.array2d(dtype=Real)) -> Real:
+                  history: wp.array(dtype=History)) -> Real:
         """|F_n n + F_s| [N] of entry k; 0 if open (a touching pair has F_n > 0)."""
         c = forces_law(a, b, k, position, radius, params, history)
         if c.normal <= Real(0.0):
@@ -179,7 +180,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                          radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                          row_start: wp.array(dtype=wp.int32),
                          partner_count: wp.array(dtype=wp.int32), params: Params,
-                         history: wp.array2d(dtype=Real),
+                         history: wp.array(dtype=History),
                          contact_force_sum: wp.array(dtype=Real),
                          contact_number: wp.array(dtype=wp.int32)):
         """Scatter form: per row, touching partners and the sum of their contact force
@@ -200,7 +201,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
     def measure_pairs(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
                       partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
                       partner_count: wp.array(dtype=wp.int32), params: Params,
-                      history: wp.array2d(dtype=Real), pair_value: wp.array(dtype=Real)):
+                      history: wp.array(dtype=History), pair_value: wp.array(dtype=Real)):
         """Gather form, first pass: each entry's contact force magnitude (0 when open)."""
         a = wp.tid()
         e0 = row_start[a]
@@ -211,7 +212,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
     def entry_forces(row: wp.array(dtype=wp.int32), partner: wp.array(dtype=wp.int32),
                      entry: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                      radius: wp.array(dtype=Real), params: Params,
-                     history: wp.array2d(dtype=Real), normal: wp.array(dtype=Real),
+                     history: wp.array(dtype=History), normal: wp.array(dtype=Real),
                      tangential: wp.array(dtype=Real)):
         """Normal force and |tangential force| [N] of the listed entries (VTU output)."""
         i = wp.tid()

@@ -11,6 +11,7 @@ from warpdem.contact.laws import normal_stiffness
 from warpdem.contact.model import ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
+    SpringHistory,
     SpringParams,
     spring_forces,
     spring_pair,
@@ -69,7 +70,8 @@ def time_step(material, r_min: float, dt_factor: float) -> float:
 
 
 LAW = ContactLaw(
-    name="linear", doc=__doc__, history=SPRING_HISTORY, params_type=LinearParams,
+    name="linear", doc=__doc__, history=SPRING_HISTORY, history_type=SpringHistory,
+    params_type=LinearParams,
     pair=spring_pair(linear_stiffness), forces=spring_forces(linear_stiffness),
     wall=linear_wall, check=check, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: material.young_modulus * r_mean,

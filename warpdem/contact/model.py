@@ -5,9 +5,9 @@ warpdem/contact/registry.py) declares:
 - its constants: one Warp struct built from ``material.*`` by ``build_params`` (which also
   checks the law's own keys, with one-line ConfigErrors, in ``check``);
 - its per-pair history: named fields of ``width`` float64 values each, stored together as one
-  opaque block of ``history_width`` values per pair entry. The neighbour store, migration,
-  ghost creation, checkpoints and VTU frames move and copy that block by partner pid and never
-  look inside it; only the law's functions read its layout;
+  opaque block per pair entry (``history_type``, a Warp vector of ``history_width`` float64).
+  The neighbour store, migration, ghost creation, checkpoints and VTU frames move and copy
+  that block by partner pid and never look inside it; only the law's functions read it;
 - its Warp functions with the fixed signatures below, from which warpdem/contact/kernels.py
   builds the force, diagnostics and output kernels of that law:
   - ``pair(a, b, k, position, velocity, angular_velocity, radius, params, history)`` ->
@@ -70,6 +70,8 @@ class ContactLaw:
     name: str
     doc: str
     history: tuple[HistoryField, ...]
+    history_type: type
+    """Warp vector type of one pair's history block (length ``history_width``)."""
     params_type: type
     pair: object
     forces: object
@@ -85,6 +87,11 @@ class ContactLaw:
     mean_pair_stiffness: Callable | None = None
     """mean_pair_stiffness(material, r_mean) -> (k_n [N/m], k_s / k_n [-]) of two spheres of
     the mean radius, for Chang's model and E / Y (None: not a linear spring law)."""
+
+    def __post_init__(self) -> None:
+        if self.history_type._length_ != self.history_width:
+            raise ValueError(f"{self.name}: history_type holds {self.history_type._length_} "
+                             f"values, the history fields {self.history_width}")
 
     @property
     def history_width(self) -> int:

@@ -59,23 +59,19 @@ def spring_params(material, dt: float) -> SpringParams:
     return params
 
 
+SpringHistory = wp.types.vector(length=10, dtype=Real)
+"""One pair's history block: shear (0-2), rolling (3-5), twisting (6), normal (7-9)."""
+
 SHEAR = wp.constant(0)
 ROLLING = wp.constant(3)
 TWISTING = wp.constant(6)
 NORMAL = wp.constant(7)
-WIDTH = wp.constant(10)
 
 
 @wp.func
-def load_vector(history: wp.array2d(dtype=Real), k: int, column: int) -> Vec3:
-    return Vec3(history[k, column], history[k, column + 1], history[k, column + 2])
-
-
-@wp.func
-def store_vector(history: wp.array2d(dtype=Real), k: int, column: int, value: Vec3):
-    history[k, column] = value[0]
-    history[k, column + 1] = value[1]
-    history[k, column + 2] = value[2]
+def part(block: SpringHistory, column: int) -> Vec3:
+    """The 3-vector at ``column`` of a history block."""
+    return Vec3(block[column], block[column + 1], block[column + 2])
 
 
 def spring_pair(stiffness):
@@ -91,7 +87,7 @@ def spring_pair(stiffness):
         angular_velocity: wp.array(dtype=Vec3),
         radius: wp.array(dtype=Real),
         params: Any,
-        history: wp.array2d(dtype=Real),
+        history: wp.array(dtype=SpringHistory),
     ) -> PairResult:
         zero = Vec3(Real(0.0), Real(0.0), Real(0.0))
         result = PairResult()
@@ -104,12 +100,12 @@ def spring_pair(stiffness):
         d = position[b] - position[a]
         distance = wp.length(d)
         overlap = radius[a] + radius[b] - distance
-        n_old = load_vector(history, k, NORMAL)
+        block = history[k]
+        n_old = part(block, NORMAL)
         if overlap <= Real(0.0):
             # clear the history once, when the contact opens (a stored normal marks a contact)
             if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
-                for c in range(WIDTH):
-                    history[k, c] = Real(0.0)
+                history[k] = SpringHistory()
             return result
         n = d * (Real(1.0) / distance)
         law = stiffness(radius[a], radius[b], overlap, params)
@@ -124,8 +120,8 @@ def spring_pair(stiffness):
         v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
         du = (v_rel - wp.dot(v_rel, n) * n) * dt
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
-        fs_old = load_vector(history, k, SHEAR)
-        mr_old = load_vector(history, k, ROLLING)
+        fs_old = part(block, SHEAR)
+        mr_old = part(block, ROLLING)
         if wp.dot(n_old, n_old) > Real(0.0):
             fs_old = rotate_history(fs_old, n_old, n, spin_dt)
             mr_old = rotate_history(mr_old, n_old, n, spin_dt)
@@ -142,11 +138,9 @@ def spring_pair(stiffness):
             moment = rolling_incremental(mr_old, rotation - twist_angle * n, kr, limit)
         if springs.twisting_stiffness > Real(0.0):
             ktw = springs.twisting_stiffness * radius[a] * radius[b] * ks
-            mt = twisting_incremental(history[k, TWISTING], twist_angle, ktw)
-        store_vector(history, k, SHEAR, fs)
-        store_vector(history, k, ROLLING, moment)
-        history[k, TWISTING] = mt
-        store_vector(history, k, NORMAL, n)
+            mt = twisting_incremental(block[TWISTING], twist_angle, ktw)
+        history[k] = SpringHistory(fs[0], fs[1], fs[2], moment[0], moment[1], moment[2], mt,
+                                   n[0], n[1], n[2])
         # force on b; a gets the opposite. Torques about the centres act at the contact point.
         f_b = fn * n + fs
         m_total = moment + mt * n
@@ -170,7 +164,7 @@ def spring_forces(stiffness):
         position: wp.array(dtype=Vec3),
         radius: wp.array(dtype=Real),
         params: Any,
-        history: wp.array2d(dtype=Real),
+        history: wp.array(dtype=SpringHistory),
     ) -> ContactForces:
         out = ContactForces()
         out.normal = Real(0.0)
@@ -178,7 +172,7 @@ def spring_forces(stiffness):
         overlap = radius[a] + radius[b] - wp.length(position[b] - position[a])
         if overlap > Real(0.0):
             out.normal = stiffness(radius[a], radius[b], overlap, params)[0]
-            out.tangential = load_vector(history, k, SHEAR)
+            out.tangential = part(history[k], SHEAR)
         return out
 
     return forces

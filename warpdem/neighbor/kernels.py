@@ -136,39 +136,49 @@ def build_verlet_list(
     wp.atomic_max(demand, 0, count)
 
 
-@wp.kernel(enable_backward=False)
-def compact_pairs(
-    build_row: wp.array2d(dtype=wp.int32),
-    build_pid: wp.array2d(dtype=wp.int64),
-    count: wp.array(dtype=wp.int32),
-    start: wp.array(dtype=wp.int32),
-    old_start: wp.array(dtype=wp.int32),
-    old_count: wp.array(dtype=wp.int32),
-    old_pid: wp.array(dtype=wp.int64),
-    old_history: wp.array2d(dtype=Real),
-    # outputs
-    partner_row: wp.array(dtype=wp.int32),
-    partner_pid: wp.array(dtype=wp.int64),
-    history: wp.array2d(dtype=Real),
-):
-    """Copy row i's scratch columns to its entries [start, start + count) and carry each
-    entry's history block over from the row's previous entries by partner pid (both
-    pid-sorted: a merge); a new pair starts with a zero block."""
-    i = wp.tid()
-    width = history.shape[1]
-    e0 = start[i]
-    m = old_start[i]
-    m_end = m + old_count[i]
-    for k in range(count[i]):
-        e = e0 + k
-        pk = build_pid[i, k]
-        partner_row[e] = build_row[i, k]
-        partner_pid[e] = pk
-        while m < m_end and old_pid[m] < pk:
-            m = m + 1
-        if m < m_end and old_pid[m] == pk:
-            for c in range(width):
-                history[e, c] = old_history[m, c]
-        else:
-            for c in range(width):
-                history[e, c] = Real(0.0)
+_COMPACT: dict = {}
+
+
+def compact_pairs_for(history_type) -> wp.Kernel:
+    """The compaction kernel for history blocks of ``history_type`` (built once per type)."""
+    if history_type not in _COMPACT:
+        _COMPACT[history_type] = _compact_pairs(history_type)
+    return _COMPACT[history_type]
+
+
+def _compact_pairs(History):
+    @wp.kernel(enable_backward=False, module="unique")
+    def compact_pairs(
+        build_row: wp.array2d(dtype=wp.int32),
+        build_pid: wp.array2d(dtype=wp.int64),
+        count: wp.array(dtype=wp.int32),
+        start: wp.array(dtype=wp.int32),
+        old_start: wp.array(dtype=wp.int32),
+        old_count: wp.array(dtype=wp.int32),
+        old_pid: wp.array(dtype=wp.int64),
+        old_history: wp.array(dtype=History),
+        # outputs
+        partner_row: wp.array(dtype=wp.int32),
+        partner_pid: wp.array(dtype=wp.int64),
+        history: wp.array(dtype=History),
+    ):
+        """Copy row i's scratch columns to its entries [start, start + count) and carry each
+        entry's history block over from the row's previous entries by partner pid (both
+        pid-sorted: a merge); a new pair starts with a zero block."""
+        i = wp.tid()
+        e0 = start[i]
+        m = old_start[i]
+        m_end = m + old_count[i]
+        for k in range(count[i]):
+            e = e0 + k
+            pk = build_pid[i, k]
+            partner_row[e] = build_row[i, k]
+            partner_pid[e] = pk
+            while m < m_end and old_pid[m] < pk:
+                m = m + 1
+            if m < m_end and old_pid[m] == pk:
+                history[e] = old_history[m]
+            else:
+                history[e] = History()
+
+    return compact_pairs

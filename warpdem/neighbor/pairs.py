@@ -6,8 +6,8 @@ Invariants:
   so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
 - Storage: row i's pairs are the entries [start[i], start[i] + count[i]) of flat entry arrays
-  (partner row, partner pid, and the contact law's history block: ``history_width`` float64
-  values per entry, whose layout only the law knows, warpdem/contact/model.py); after a
+  (partner row, partner pid, and the contact law's history block: a Warp vector of float64
+  per entry, whose layout only the law knows, warpdem/contact/model.py); after a
   build the rows are laid out in ascending pid, the order the force kernel walks them, so a
   step streams the history once with no unused slots.
 - History of a pair lives in the entry of its lower-pid particle; ghost rows receive their
@@ -68,17 +68,17 @@ class ContactStore:
 
     Args:
         device: Warp device.
-        history_width: float64 values of history per entry (the contact law's).
+        history_type: Warp vector type of one entry's history block (the contact law's).
     """
 
-    def __init__(self, device: str, history_width: int):
+    def __init__(self, device: str, history_type):
         self.device = device
-        self.history_width = int(history_width)
+        self.history_type = history_type
         self.start = wp.zeros(0, dtype=wp.int32, device=device)
         self.count = wp.zeros(0, dtype=wp.int32, device=device)
         self.partner_row = wp.zeros(0, dtype=wp.int32, device=device)
         self.partner_pid = wp.zeros(0, dtype=wp.int64, device=device)
-        self.history = wp.zeros((0, self.history_width), dtype=Real, device=device)
+        self.history = wp.zeros(0, dtype=history_type, device=device)
         self.used = 0
         """Entries in use (rows point into [0, used))."""
 
@@ -103,16 +103,12 @@ class ContactStore:
             return
         capacity = grow_capacity(count, self.entry_capacity)
         used = self.used if keep else 0
-        for name in ("partner_row", "partner_pid"):
+        for name in CARRIED + ("partner_row",):
             old = getattr(self, name)
             new = wp.zeros(capacity, dtype=old.dtype, device=self.device)
             if used:
                 wp.copy(new, old, count=used)
             setattr(self, name, new)
-        history = wp.zeros((capacity, self.history_width), dtype=Real, device=self.device)
-        if used:
-            wp.copy(history, self.history, count=used * self.history_width)
-        self.history = history
 
     def clear(self) -> None:
         """No row has entries."""
@@ -134,11 +130,12 @@ class NeighborList:
         skin: Verlet skin [m].
         device: Warp device.
         history: the contact law's history fields (warpdem/contact/model.py HistoryField):
-            their widths size the block, their names only label views (``history``).
+            their names only label views (``history``).
+        history_type: Warp vector type of one entry's history block.
     """
 
     def __init__(self, comm: MPI.Comm, capacity: int, slots: int, skin: float, device: str,
-                 history: tuple):
+                 history: tuple, history_type):
         self.comm = comm
         self.layout = {}
         column = 0
@@ -167,8 +164,9 @@ class NeighborList:
         self.pair_torque_a = wp.zeros(0, dtype=Vec3, device=device)
         self.pair_torque_b = wp.zeros(0, dtype=Vec3, device=device)
         self.pair_value = wp.zeros(0, dtype=Real, device=device)
-        self.current = ContactStore(device, self.history_width)
-        self.spare = ContactStore(device, self.history_width)
+        self.current = ContactStore(device, history_type)
+        self.spare = ContactStore(device, history_type)
+        self._compact = kernels.compact_pairs_for(history_type)
         self.build_row = None
         self.build_pid = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
@@ -288,7 +286,7 @@ class NeighborList:
         new.reserve_entries(used, keep=False)
         new.used = used
         wp.launch(
-            kernels.compact_pairs,
+            self._compact,
             dim=total,
             inputs=[self.build_row, self.build_pid, new.count, new.start, old.start, old.count,
                     old.partner_pid, old.history],
