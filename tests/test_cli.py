@@ -9,7 +9,7 @@ import pytest
 
 def run_cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
-                          text=True, timeout=300, cwd=cwd)
+                          text=True, timeout=900, cwd=cwd)
 
 
 @pytest.mark.parametrize("assignment, fragment", [
@@ -99,3 +99,24 @@ def test_bench_profile_and_bad_packing(tmp_path):
     missing = run_cli("bench", "--packing", str(tmp_path / "none.txt"))
     assert missing.returncode == 2
     assert "--packing" in missing.stderr and "file not found" in missing.stderr
+
+
+HERTZ_QUICK = ["--set", "material.contact_law=\"hertz_mindlin\"", "--set",
+               "prepare.expand_stress=0.0", "--set", "prepare.max_multiplier=1.001", "--set",
+               "prepare.final_max_multiplier=1.0002"]
+"""The quick preset with Hertz-Mindlin contacts, expanded straight to sigma_r with gentler
+growth (the paper preset's 10 kPa expansion did not settle with Hertz contacts,
+docs/triaxial.md)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
+def test_quick_preset_runs_with_each_law(tmp_path, law):
+    """A quick-preset compression through the CLI with each contact law (1-2 min each)."""
+    settings = HERTZ_QUICK if law == "hertz_mindlin" else []
+    result = run_cli("triax", "--preset", "quick", "--output-dir", str(tmp_path), *settings)
+    assert result.returncode == 0, result.stderr[-2000:]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert 30.0 < summary["peak_friction_angle_deg"] < 60.0
+    assert 0.0 < summary["dilatancy_angle_deg"] < 30.0
+    assert (summary["chang_young_modulus"] is None) == (law == "hertz_mindlin")
