@@ -25,9 +25,9 @@ import warp as wp
 from mpi4py import MPI
 
 from warpdem.config import PAIR_SUM_MODES, MaterialConfig
-from warpdem.contact.kernels import kernels_for
+from warpdem.contact.kernels import kernels_for, record_force_launches
 from warpdem.contact.registry import LAWS
-from warpdem.integrate.kernels import integrate_leapfrog, scale_radii
+from warpdem.integrate.kernels import record_integrate, scale_radii
 from warpdem.neighbor.pairs import NeighborList
 from warpdem.parallel.domain import Domain
 from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, ordered_sum
@@ -276,39 +276,11 @@ class Simulation:
         key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version)
         if self._launches is not None and self._launches[0] == key:
             return self._launches[1]
-        kernels = self.kernels
-        owned = p.owned_count
         walls = [Vec3(*self.walls.lower), Vec3(*self.walls.upper),
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
-        history = nl.current.history
-        lists = [nl.partner_row, nl.row_start, nl.partner_count]
-        if self.pair_gather:
-            pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
-            forces = [
-                wp.launch(kernels.pair_forces, dim=p.total_count,
-                          inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
-                                  self.params],
-                          outputs=[history] + pairs, device=self.device, record_cmd=True),
-                wp.launch(kernels.gather_forces, dim=owned,
-                          inputs=[p.position, p.radius, nl.row_start, nl.partner_count,
-                                  nl.incoming_start, nl.incoming_count, nl.incoming_entry,
-                                  *pairs, self.params, *walls],
-                          outputs=[p.force, p.torque, self.wall_sum], device=self.device,
-                          record_cmd=True),
-            ]
-        else:
-            forces = [wp.launch(
-                kernels.scatter, dim=p.total_count,
-                inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius, *lists,
-                        owned, self.params, *walls],
-                outputs=[history, p.force, p.torque, self.wall_sum],
-                device=self.device, record_cmd=True)]
-        integrate = wp.launch(
-            integrate_leapfrog, dim=owned,
-            inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(self.damping),
-                    Real(self._dt)],
-            outputs=[p.position, p.velocity, p.angular_velocity, self.status],
-            device=self.device, record_cmd=True)
+        forces = record_force_launches(self.kernels, self.pair_gather, p, nl, self.params,
+                                       walls, self.wall_sum)
+        integrate = record_integrate(p, self.damping, self._dt, self.status)
         launches = {"forces": forces, "integrate": integrate}
         self._launches = (key, launches)
         return launches

@@ -224,6 +224,34 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                       entry_forces)
 
 
+def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, walls: list,
+                          wall_sum: wp.array) -> list:
+    """Recorded launches of one step's contact and wall forces over the particles ``p`` and
+    the neighbour list ``nl``: the scatter kernel, or the pair pass and the gather pass. The
+    last launch takes the walls ``[lower, upper, force resolution, stiffness resolution]``
+    (its wall_lo / wall_hi are set before each launch)."""
+    history = nl.current.history
+    lists = [nl.partner_row, nl.row_start, nl.partner_count]
+    if gather:
+        pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
+        return [
+            wp.launch(kernels.pair_forces, dim=p.total_count,
+                      inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
+                              params],
+                      outputs=[history] + pairs, device=p.device, record_cmd=True),
+            wp.launch(kernels.gather_forces, dim=p.owned_count,
+                      inputs=[p.position, p.radius, nl.row_start, nl.partner_count,
+                              nl.incoming_start, nl.incoming_count, nl.incoming_entry, *pairs,
+                              params, *walls],
+                      outputs=[p.force, p.torque, wall_sum], device=p.device, record_cmd=True),
+        ]
+    return [wp.launch(kernels.scatter, dim=p.total_count,
+                      inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
+                              *lists, p.owned_count, params, *walls],
+                      outputs=[history, p.force, p.torque, wall_sum], device=p.device,
+                      record_cmd=True)]
+
+
 @wp.kernel(enable_backward=False)
 def gather_contacts(
     row_start: wp.array(dtype=wp.int32),

@@ -66,3 +66,13 @@ def scale_radii(
     radius[i] = radius[i] * factor
     mass[i] = mass[i] * factor * factor * factor
     inertia[i] = inertia[i] * factor * factor * factor * factor * factor
+
+
+def record_integrate(p, damping: float, dt: float, status: wp.array):
+    """The recorded leapfrog launch over the owned rows of the particles ``p``; ``status``
+    receives the largest squared displacement and the non-finite flag."""
+    return wp.launch(integrate_leapfrog, dim=p.owned_count,
+                     inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping),
+                             Real(dt)],
+                     outputs=[p.position, p.velocity, p.angular_velocity, status],
+                     device=p.device, record_cmd=True)
