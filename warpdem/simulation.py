@@ -98,8 +98,7 @@ class Simulation:
         self.walls.lower[:] = lower
         self.walls.upper[:] = upper
         self.particles = Particles(16, device)
-        self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law.history,
-                                     self.law.history_type)
+        self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law)
         self.neighbor.gather = self.pair_gather
         self._dt = 1.0
         self.params = self.law.build_params(material, self._dt)

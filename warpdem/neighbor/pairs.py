@@ -129,20 +129,16 @@ class NeighborList:
             before it regrows).
         skin: Verlet skin [m].
         device: Warp device.
-        history: the contact law's history fields (warpdem/contact/model.py HistoryField):
-            their names only label views (``history``).
-        history_type: Warp vector type of one entry's history block.
+        law: the contact law (warpdem/contact/model.py): its history block type sizes the
+            entries; its field names only label views (``history``).
     """
 
     def __init__(self, comm: MPI.Comm, capacity: int, slots: int, skin: float, device: str,
-                 history: tuple, history_type):
+                 law):
         self.comm = comm
-        self.layout = {}
-        column = 0
-        for f in history:
-            self.layout[f.name] = slice(column, column + f.width)
-            column += f.width
-        self.history_width = column
+        self.layout = law.layout()
+        self.history_width = law.history_width
+        history_type = law.history_type
         self.version = 0
         """Bumped whenever an array a step reads is replaced or its rows change."""
         self.device = device
