@@ -12,8 +12,10 @@ import numpy as np
 from warpdem.io.results import read_results
 
 TINY = ["--preset", "tiny", "--set", "output.checkpoint_interval=2000",
-        "--set", "test.strain_rate=100.0", "--set", "test.axial_strain=0.02"]
-"""A tiny run long enough (about 14,000 steps) for a kill after its first checkpoint."""
+        "--set", "test.strain_rate=100.0", "--set", "test.axial_strain=0.05"]
+"""A tiny run long enough for a kill after its first checkpoint: about 21,600 steps, 3.6 s on
+one idle core, so the kill (0-1.5 s after the first checkpoint) lands before the end (with
+0.02 axial strain a fast machine finished the run and wrote summary.json before the kill)."""
 
 
 def run_killed(command: list[str], out: Path, seed: int, timeout: float = 300) -> bool:
