@@ -94,12 +94,6 @@ def contact_network(sim) -> dict:
     return out
 
 
-def contact_cell_names(law) -> list[str]:
-    """Cell arrays of the contacts pieces: pids, force magnitudes, the law's outputs."""
-    return ["pid_a", "pid_b", "normal_force", "shear_force"] + [
-        f.output for f in law.history if f.output]
-
-
 class VtuWriter:
     """Writes frames collectively; rank 0 keeps the index files.
 
@@ -135,7 +129,7 @@ class VtuWriter:
         }
         net = contact_network(sim)
         lines = len(net["pid_a"])
-        cell_data = {k: net[k] for k in contact_cell_names(sim.law)}
+        cell_data = {k: v for k, v in net.items() if k not in ("a", "b")}  # the line ends
         has = self.comm.allgather((owned > 0, lines > 0))
         if owned:
             meshio.write(self.directory / f"particles_{frame:05d}_{rank:04d}.vtu",
