@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from warpdem.analysis import analyze, secant_modulus_50
+from warpdem.config import TestConfig as Settings
 from warpdem.phases import SHEAR as PHASE_SHEAR
 from warpdem.walls.servo import WallServo
 
@@ -43,7 +44,7 @@ def test_young_poisson_and_e50_of_a_bilinear_curve(mode):
     strain = np.arange(0, 0.05, 7e-5)
     young, yield_strain = 60e6, 0.004
     q = bilinear(strain, young, yield_strain)
-    values = analyze(series_from(sign * strain, sign * q, 100e3, 0.25), mode)
+    values = analyze(series_from(sign * strain, sign * q, 100e3, 0.25), Settings(mode=mode))
     assert values["young_modulus"] == pytest.approx(young, rel=1e-9)
     assert values["poisson_ratio"] == pytest.approx(0.25, abs=1e-9)
     half_rise = 0.5 * q.max()

@@ -118,6 +118,8 @@ def test_targets_and_free_parameters_are_validated():
                 ["material.friction_angle_deg=a:b"]):
         with pytest.raises(ConfigError, match="--free"):
             parse_free(bad)
+    k0 = parse_targets(["k0@2e5=0.45", "constrained_modulus=80e6"], 1e5)
+    assert [(t.pressure, t.tolerance) for t in k0] == [(2e5, 0.02), (1e5, 0.05 * 80e6)]
     chende = parse_targets(CHENDE, 1e5)
     assert [t.pressure for t in chende] == [1e5, 5e5, 1e5, 3e5, 5e5]
     assert all(t.tolerance == 1.0 for t in chende)

@@ -17,7 +17,7 @@ def run_cli(*args, cwd=None):
     ("sample.box_porosity=1.2", "sample.box_porosity = 1.2: must be in (0, 1)"),
     ("material.friction_angle_deg=90", "material.friction_angle_deg = 90.0: must be in [0, 90)"),
     ("test.strain_rate=0", "test.strain_rate = 0.0: must be > 0"),
-    ("test.mode=shear", "test.mode = 'shear': must be 'compression' or 'extension'"),
+    ("test.mode=shear", "test.mode = 'shear': must be 'compression' or 'extension' or 'cyclic'"),
     ("material.frction_angle_deg=30", "did you mean 'friction_angle_deg'"),
     ("sample.particles=100000000", "sample.particles = 100000000"),
     ("sample.packing_file='nope.txt'", "file not found"),

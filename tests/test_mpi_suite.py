@@ -1,5 +1,6 @@
 """Launch the MPI programs of mpi/ under mpiexec with a timeout, so a hang fails."""
 
+import json
 import os
 import shutil
 import subprocess
@@ -143,3 +144,48 @@ def test_sweep_on_rank_groups_matches_one_rank(tmp_path):
             tables.append([{k: v for k, v in row.items() if k != "wall_time_s"}
                            for row in csv.DictReader(f)])
     assert tables[0] == tables[1]
+
+
+EVERY_CONTROL = ('test.stages=['
+                 '"x=stress:1e5 y=b_value:0.5 z=rate:400.0 until=axial_strain:0.01", '
+                 '"x=mean_stress:1e5 y=mean_stress:1e5 z=rate:-400.0 until=deviator_stress:2e4", '
+                 '"x=volume y=volume z=rate:400.0 until=axial_strain:0.015", '
+                 '"x=fixed y=fixed z=rate:-400.0 until=steps:400", '
+                 '"x=stress:1e5 y=stress:1e5 z=stress:1e5 until=steps:300"]')
+"""A stages test that uses every axis control and every end condition (docs/protocols.md)."""
+
+
+def test_every_axis_control_is_bit_identical_on_1_to_4_ranks(tmp_path):
+    """The stage loop and the coupled servo axes take the same decisions on any rank count."""
+    runs = {}
+    for ranks in (1, 2, 3, 4):
+        out = tmp_path / f"p{ranks}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                        str(out), "--set", "test.mode=stages", "--set", EVERY_CONTROL)
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs[ranks] = out
+    summary = json.loads((runs[1] / "summary.json").read_text())
+    assert summary["stages_completed"] == 5
+    from restart_helpers import assert_same_results
+
+    for ranks in (2, 3, 4):
+        assert_same_results(runs[1], runs[ranks])
+
+
+def test_kill_in_a_cyclic_undrained_test_and_resume_on_three(tmp_path):
+    """SIGKILL a 2-rank cyclic constant-volume run between reversals, resume on 3 ranks: the
+    stage index and the kept volume come back with the checkpoint, results equal a clean run."""
+    from restart_helpers import TINY, assert_same_results, run_killed
+
+    cyclic = TINY + ["--set", "test.mode=cyclic", "--set", "test.drainage=undrained",
+                     "--set", "test.cyclic_amplitude=0.004", "--set", "test.cycles=4"]
+    clean = tmp_path / "clean"
+    result = launch(2, "-m", "warpdem", "triax", *cyclic, "--output-dir", str(clean))
+    assert result.returncode == 0, result.stderr[-2000:]
+    out = tmp_path / "killed"
+    command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *cyclic,
+               "--output-dir", str(out)]
+    assert run_killed(command, out, 7), "finished before the kill"
+    result = launch(3, "-m", "warpdem", "triax", "--resume", str(out))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert_same_results(clean, out)

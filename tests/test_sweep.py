@@ -91,3 +91,23 @@ def test_plan_varies_the_hertz_mindlin_keys():
             for t in tests] == [(10e9, 0.2), (29e9, 0.3)]
     with pytest.raises(ConfigError, match="material.poisson_ratio"):
         plan(base, parse_vary(["material.poisson_ratio=0.6"]), False)
+
+
+def test_plan_varies_the_test_modes_and_shares_the_sample(tmp_path):
+    """The protocol keys vary like any other, a bad one is refused before anything runs, and
+    they leave the preparation key alone (one prepared sample for every mode); sweep.csv adds
+    the mode values a row has."""
+    from warpdem.apps.sweep import preparation_key, write_table
+
+    base = {"config": None, "preset": "tiny", "set": ["test.axial_stress_max=4e5",
+                                                      "test.cyclic_amplitude=0.004"]}
+    tests = plan(base, parse_vary(["test.mode=compression,oedometer,cyclic,constant_p"]), False)
+    assert [t["config"].test.mode for t in tests] == ["compression", "oedometer", "cyclic",
+                                                     "constant_p"]
+    assert len({preparation_key(t["config"]) for t in tests}) == 1
+    with pytest.raises(ConfigError, match="test.b_value"):
+        plan(base, parse_vary(["test.b_value=0.5,2"]), False)
+    rows = [{"name": "a", "k0": 0.45}, {"name": "b"}]
+    write_table(tmp_path / "sweep.csv", rows, [])
+    header = (tmp_path / "sweep.csv").read_text().splitlines()[0].split(",")
+    assert header[-1] == "k0" and "liquefaction_cycle" not in header

@@ -1,4 +1,6 @@
-"""Macroscopic values of a triaxial test from its recorded series (paper section 3, Figure 3).
+"""Macroscopic values of a test from its recorded series (paper section 3, Figure 3), and the
+values of each loading protocol (undrained path, cycles, oedometer, Lode angle; definitions in
+docs/protocols.md).
 
 Conventions: compression positive; strains logarithmic, eps_i = ln(L_i0 / L_i) from the start
 of shear; axial = z; q = sigma_a - sigma_r with sigma_r the mean lateral wall stress.
@@ -56,24 +58,72 @@ def shear_curves(series: dict) -> dict:
     upper = np.asarray(series["wall_upper"])[rows]
     length = upper - lower
     strain = np.log(length[0] / length)
-    sxx, syy, szz = (np.asarray(series[k])[rows] for k in ("stress_xx", "stress_yy", "stress_zz"))
+    sxx = np.asarray(series["stress_xx"])[rows]
+    syy = np.asarray(series["stress_yy"])[rows]
+    szz = np.asarray(series["stress_zz"])[rows]
     lateral = 0.5 * (sxx + syy)
+    stage = np.asarray(series["stage"])[rows] if "stage" in series else np.zeros(len(sxx), int)
     return {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
             "axial_stress": szz, "lateral_stress": lateral, "deviator_stress": szz - lateral,
+            "stress_xx": sxx, "stress_yy": syy, "mean_stress": (sxx + syy + szz) / 3.0,
             "porosity": np.asarray(series["porosity"])[rows],
-            "coordination_number": np.asarray(series["coordination_number"])[rows]}
+            "coordination_number": np.asarray(series["coordination_number"])[rows],
+            "stage": stage}
 
 
+TRIAXIAL_KEYS = ("young_modulus", "young_modulus_50", "poisson_ratio", "peak_friction_angle_deg",
+                 "dilatancy_angle_deg", "peak_deviator_stress", "axial_strain_at_peak",
+                 "max_dilation_rate")
+"""Keys of ``triaxial_values`` (null in an oedometer test, where they do not apply)."""
 
 
-def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
+def shear_sign(test) -> float:
+    """+1 when the shear first shortens the axial axis (compression-like), -1 otherwise."""
+    if test.mode == "extension":
+        return -1.0
+    if test.mode == "stages":
+        from warpdem.protocol import stages_for
+
+        return stages_for(test)[0].direction
+    return 1.0
+
+
+def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
             window_strain: float = WINDOW_STRAIN) -> dict:
-    """E, E50, nu, phi_m, psi of the shear rows of ``series`` (see the module docstring)."""
+    """Summary values of the shear rows of ``series`` for the test settings ``test`` (a
+    TestConfig): the triaxial values below and those of the mode (docs/results.md)."""
     c = shear_curves(series)
+    values = triaxial_values(c, shear_sign(test), elastic_strain, window_strain,
+                             principal=test.mode == "true_triaxial")
+    if test.mode == "oedometer":
+        values = dict.fromkeys(TRIAXIAL_KEYS, math.nan) | oedometer_values(c)
+    if test.drainage == "undrained":
+        values |= undrained_values(c, test.confining_pressure)
+    if test.mode == "cyclic":
+        values |= cyclic_values(c, test)
+    if test.mode == "true_triaxial":
+        values |= lode_values(c)
+    if test.mode == "constant_p" and len(c["mean_stress"]):
+        deviation = np.abs(c["mean_stress"] - test.confining_pressure) / test.confining_pressure
+        values["mean_stress_deviation_max"] = float(deviation.max())
+    return values
+
+
+def principal_stresses(c: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sigma_1, sigma_2, sigma_3) per row from the three axis stresses (the frictionless
+    walls are principal planes) [Pa]."""
+    s = np.sort(np.stack([c["stress_xx"], c["stress_yy"], c["axial_stress"]]), axis=0)
+    return s[2], s[1], s[0]
+
+
+def triaxial_values(c: dict, sign: float, elastic_strain: float, window_strain: float,
+                    principal: bool = False) -> dict:
+    """E, E50, nu, phi_m, psi of shear curves ``c`` (see the module docstring); ``sign`` +1
+    for compression, -1 for extension; ``principal``: phi_m from the largest and smallest of
+    the three axis stresses (true triaxial) instead of the axial and mean lateral ones."""
     ea = np.abs(c["axial_strain"])
     ev = c["volumetric_strain"]
     q = c["deviator_stress"]
-    sign = 1.0 if mode == "compression" else -1.0
     q_drive = sign * q
     elastic = ea <= elastic_strain
     young = _slope(ea[elastic], q_drive[elastic])
@@ -83,8 +133,11 @@ def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
     peak = int(np.argmax(q_drive)) if len(q_drive) else 0
     q_peak = float(q_drive[peak]) if len(q_drive) else math.nan
     young50 = secant_modulus_50(ea[: peak + 1], q_drive[: peak + 1]) if len(q_drive) else math.nan
-    s1 = np.maximum(c["axial_stress"], c["lateral_stress"])
-    s3 = np.minimum(c["axial_stress"], c["lateral_stress"])
+    if principal:
+        s1, _, s3 = principal_stresses(c)
+    else:
+        s1 = np.maximum(c["axial_stress"], c["lateral_stress"])
+        s3 = np.minimum(c["axial_stress"], c["lateral_stress"])
     ratio = (s1 - s3) / np.where(s1 + s3 > 0, s1 + s3, np.inf)
     phi = math.degrees(math.asin(min(1.0, float(ratio.max())))) if len(ratio) else math.nan
     rate = math.nan
@@ -105,6 +158,121 @@ def analyze(series: dict, mode: str, elastic_strain: float = ELASTIC_STRAIN,
             "peak_deviator_stress": sign * q_peak,
             "axial_strain_at_peak": float(c["axial_strain"][peak]) if len(ea) else math.nan,
             "max_dilation_rate": rate}
+
+
+def pore_pressure(c: dict, confining_pressure: float) -> np.ndarray:
+    """Excess pore pressure of a constant-volume test [Pa]: u = sigma_c - sigma'_h, the cell
+    pressure at the start of shearing less the effective lateral stress (sigma_c - sigma'_3
+    in compression; the total lateral stress of the undrained test it stands for stays
+    sigma_c)."""
+    return confining_pressure - c["lateral_stress"]
+
+
+def undrained_values(c: dict, confining_pressure: float) -> dict:
+    """The effective stress path of a constant-volume test: the state at the end and the
+    phase-transformation point (the minimum of p' inside the path, where the response turns
+    from contractive to dilative; null when p' has no such minimum)."""
+    p, q = c["mean_stress"], c["deviator_stress"]
+    u = pore_pressure(c, confining_pressure)
+    out = {"mean_effective_stress_final": float(p[-1]), "deviator_stress_final": float(q[-1]),
+           "excess_pore_pressure_final": float(u[-1]),
+           "excess_pore_pressure_max": float(u.max()),
+           "phase_transformation_mean_stress": math.nan,
+           "phase_transformation_deviator_stress": math.nan,
+           "phase_transformation_axial_strain": math.nan}
+    k = int(np.argmin(p))
+    if 0 < k < len(p) - 1 and p[k] < p[0] - 0.01 * confining_pressure:
+        out |= {"phase_transformation_mean_stress": float(p[k]),
+                "phase_transformation_deviator_stress": float(q[k]),
+                "phase_transformation_axial_strain": float(c["axial_strain"][k])}
+    return out
+
+
+def stage_ends(stage: np.ndarray) -> dict:
+    """Row index of the last row of each stage present in ``stage`` (a stage's end row)."""
+    return {int(s): int(np.nonzero(stage == s)[0][-1]) for s in np.unique(stage)}
+
+
+LIQUEFACTION_PORE_PRESSURE_RATIO = 0.95
+LIQUEFACTION_DOUBLE_AMPLITUDE = 0.05
+
+
+def cyclic_values(c: dict, test) -> dict:
+    """Per-cycle values of a cyclic test (docs/results.md). Cycle k (1-based) runs from the
+    end of stage 2k - 2 (a positive reversal) through stage 2k - 1 (to the negative one) to
+    the end of stage 2k; stage 0 is the first loading, the last stage the return to zero.
+    Secant modulus E_sec = delta q / delta eps_a between the two reversals; damping ratio
+    D = W_loop / (4 pi W_s), W_loop = |closed integral of q d eps_a| over the loop and
+    W_s = (delta q / 2)(delta eps_a / 2) / 2 the energy stored at the peak."""
+    ea, q, ev = c["axial_strain"], c["deviator_stress"], c["volumetric_strain"]
+    undrained = test.drainage == "undrained"
+    ru = pore_pressure(c, test.confining_pressure) / test.confining_pressure
+    ends = stage_ends(c["stage"])
+    cycles, onset = [], None
+    for k in range(1, test.cycles + 1):
+        if 2 * k - 2 not in ends:
+            break
+        first = ends[2 * k - 2]
+        complete = max(ends) > 2 * k
+        last = ends[2 * k] if complete else len(ea) - 1
+        loop = slice(first, last + 1)
+        double_amplitude = float(np.ptp(ea[loop]))
+        ru_max = float(ru[loop].max())
+        row = {"cycle": k, "complete": complete, "double_amplitude_strain": double_amplitude,
+               "pore_pressure_ratio_max": ru_max if undrained else math.nan}
+        if complete:
+            low = ends[2 * k - 1]
+            d_eps, d_q = float(ea[last] - ea[low]), float(q[last] - q[low])
+            w_loop = abs(float(np.sum(0.5 * (q[first + 1: last + 1] + q[first: last])
+                                      * np.diff(ea[loop]))))
+            stored = 0.5 * (0.5 * d_q) * (0.5 * d_eps)
+            row |= {"secant_modulus": d_q / d_eps if d_eps > 0 else math.nan,
+                    "damping_ratio": w_loop / (4.0 * math.pi * stored) if stored > 0 else math.nan,
+                    "volumetric_strain": math.nan if undrained else float(ev[last]),
+                    "pore_pressure_ratio": float(ru[last]) if undrained else math.nan}
+        cycles.append(row)
+        liquefied = double_amplitude >= LIQUEFACTION_DOUBLE_AMPLITUDE or (
+            undrained and ru_max >= LIQUEFACTION_PORE_PRESSURE_RATIO)
+        if onset is None and liquefied:
+            onset = k
+    return {"cycles": cycles, "cycles_completed": sum(r["complete"] for r in cycles),
+            "liquefaction_cycle": onset}
+
+
+def _log_slope(stress: np.ndarray, void_ratio: np.ndarray) -> float:
+    """-d e / d log10(sigma) by least squares [-]."""
+    ok = stress > 0
+    return -_slope(np.log10(stress[ok]), void_ratio[ok])
+
+
+def oedometer_values(c: dict) -> dict:
+    """K0 = sigma'_h / sigma'_v at the largest axial stress, the constrained modulus
+    M = d sigma'_v / d eps_a and the compression index C_c = -d e / d log10 sigma'_v, both
+    fitted over the upper half of the loading (sigma'_v from the middle of its range to its
+    largest value), and the swelling index C_s fitted over the whole unloading; e = n / (1 - n)
+    with n the box porosity."""
+    sv, sh, ea = c["axial_stress"], c["lateral_stress"], c["axial_strain"]
+    e = c["porosity"] / (1.0 - c["porosity"])
+    top = int(np.argmax(sv))
+    load = slice(0, top + 1)
+    upper = np.zeros(len(sv), bool)
+    upper[load] = sv[load] >= 0.5 * (sv[0] + sv[top])
+    unload = slice(top, len(sv))
+    return {"k0": float(sh[top] / sv[top]), "axial_stress_reached": float(sv[top]),
+            "constrained_modulus": _slope(ea[upper], sv[upper]),
+            "compression_index": _log_slope(sv[upper], e[upper]),
+            "swelling_index": _log_slope(sv[unload], e[unload]) if len(sv) - top > 2 else math.nan,
+            "void_ratio_initial": float(e[0]), "void_ratio_final": float(e[-1])}
+
+
+def lode_values(c: dict) -> dict:
+    """b = (s2 - s3) / (s1 - s3) and the Lode angle theta = atan((2 b - 1) / sqrt(3)) (-30 deg
+    in triaxial compression, +30 in extension) at the peak of (s1 - s3) / (s1 + s3)."""
+    s1, s2, s3 = principal_stresses(c)
+    peak = int(np.argmax((s1 - s3) / np.where(s1 + s3 > 0, s1 + s3, np.inf)))
+    b = float((s2[peak] - s3[peak]) / (s1[peak] - s3[peak])) if s1[peak] > s3[peak] else math.nan
+    return {"b_value_at_peak": b,
+            "lode_angle_deg": math.degrees(math.atan((2.0 * b - 1.0) / math.sqrt(3.0)))}
 
 
 def chang_model(kn: float, alpha: float, radius_mean: float, contacts_per_volume: float):

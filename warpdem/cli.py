@@ -340,6 +340,7 @@ def _analyze(args) -> int:
     import numpy as np
 
     from warpdem.analysis import ELASTIC_STRAIN, analyze
+    from warpdem.config import build_config
     from warpdem.io import results
 
     directory = Path(args.directory)
@@ -348,8 +349,8 @@ def _analyze(args) -> int:
         return _fail(f"analyze {str(directory)!r}: no results.h5 there")
     try:
         series, _, attrs = results.read_results(path)
-        mode = tomllib.loads(attrs["config"])["test"]["mode"]
-    except (OSError, KeyError, tomllib.TOMLDecodeError) as error:
+        test = build_config(tomllib.loads(attrs["config"])).test
+    except (OSError, KeyError, tomllib.TOMLDecodeError, ConfigError) as error:
         return _fail(f"analyze {str(path)!r}: not a warpdem results file ({error})")
     strain = args.elastic_strain if args.elastic_strain is not None else ELASTIC_STRAIN
     if not (0 < strain < 0.2):
@@ -360,12 +361,12 @@ def _analyze(args) -> int:
     if shear_rows < 2:
         return _fail(f"analyze {str(path)!r}: {shear_rows} shear rows: the run stopped before "
                      f"it sheared (nothing to analyze)")
-    values = analyze(series, mode, elastic_strain=strain)
+    values = analyze(series, test, elastic_strain=strain)
     summary_path = directory / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     summary.update(values)
     results.write_json(summary_path, summary)
-    print(json.dumps({k: v for k, v in values.items()}, default=float))
+    print(json.dumps(results.plain(values)))
     return 0
 
 

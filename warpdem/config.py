@@ -18,6 +18,11 @@ class ConfigError(ValueError):
     """Invalid configuration; the message is one line naming the key, the value and the rule."""
 
 
+TEST_MODES = ("compression", "extension", "cyclic", "oedometer", "true_triaxial", "constant_p",
+              "stages")
+"""Values of test.mode (warpdem/protocol.py builds each one's stages)."""
+UNDRAINED_MODES = ("compression", "extension", "cyclic")
+"""Modes with a constant-volume (test.drainage = 'undrained') variant."""
 PAIR_SUM_MODES = ("auto", "scatter", "gather")
 """Values of run.pair_sum (see RunConfig.pair_sum)."""
 
@@ -217,27 +222,85 @@ class ServoConfig:
 @dataclass(frozen=True)
 class TestConfig:
     mode: str = "compression"
-    """'compression' (axial walls move in) or 'extension' (out)."""
+    """Loading protocol of the shear (warpdem/protocol.py, docs/protocols.md): 'compression'
+    (axial walls move in), 'extension' (out), 'cyclic', 'oedometer', 'true_triaxial',
+    'constant_p', or 'stages' (test.stages as written)."""
+    drainage: str = "drained"
+    """'drained' (lateral walls servo-held at sigma_r) or 'undrained' (constant volume: the
+    lateral walls follow the axial one so the box volume stays that of the start of shearing);
+    for compression, extension and cyclic."""
     confining_pressure: float = 100.0e3
     """Lateral (and consolidation) stress sigma_r [Pa]."""
     strain_rate: float = 7.3
-    """Constant true axial strain rate [1/s]."""
+    """True axial strain rate of the shear, in either direction [1/s]."""
     axial_strain: float = 0.20
-    """Target |axial strain| (logarithmic) that ends the shear [-]."""
+    """Target |axial strain| (logarithmic) of compression, extension, true triaxial and
+    constant-p tests; in every mode the shear ends when |axial strain| reaches it [-]."""
     max_steps: int = 100_000_000
     """Largest planned number of shear steps; a test planning more is refused before it
     starts (the paper's test plans about 1.1e6) [-]."""
     allow_dynamic: bool = False
     """Accept a planned inertial number above 1e-2, ten times the paper's quasi-static limit
     (a dynamic test; its E, nu and angles are not those of the quasi-static response)."""
+    cyclic_control: str = "strain"
+    """Cyclic tests: 'strain' (reversal at +-cyclic_amplitude axial strain) or 'stress' (at
+    +-cyclic_amplitude deviator stress), the axial wall at test.strain_rate either way."""
+    cyclic_amplitude: float = 0.0
+    """Cyclic tests: the single amplitude, axial strain [-] in (0, 0.05] or deviator stress
+    [Pa] in (0, sigma_r), by test.cyclic_control."""
+    cycles: int = 10
+    """Cyclic tests: number of full cycles [-]."""
+    axial_stress_max: float = 0.0
+    """Oedometer: the axial stress the loading reaches before the unloading to sigma_r [Pa]
+    (above sigma_r)."""
+    b_value: float = 0.5
+    """True triaxial: b = (sigma_2 - sigma_3) / (sigma_1 - sigma_3) held by the y walls [-]."""
+    stages: list = field(default_factory=list)
+    """test.mode = 'stages': one line per stage, e.g. "x=stress:1e5 y=stress:1e5 z=rate:7.3
+    until=axial_strain:0.02" (grammar: docs/protocols.md)."""
     rate_ramp_steps: float = 100.0
-    """Time constant of the axial wall speed's start from rest [steps]: each step the rate
-    moves by (target - rate) / rate_ramp_steps (YADE strainDamping 0.99 = 100); 0 = full
-    speed at the first step."""
+    """Time constant of a strain-rate wall's start from rest and of its reversals [steps]:
+    each step the rate moves by (target - rate) / rate_ramp_steps (YADE strainDamping 0.99 =
+    100); 0 = the target rate at once."""
 
     def __post_init__(self) -> None:
-        require(self.mode in ("compression", "extension"), "test.mode", self.mode,
-                "'compression' or 'extension'")
+        require(self.mode in TEST_MODES, "test.mode", self.mode,
+                " or ".join(repr(m) for m in TEST_MODES))
+        require(self.drainage in ("drained", "undrained"), "test.drainage", self.drainage,
+                "'drained' or 'undrained'")
+        require(self.drainage == "drained" or self.mode in UNDRAINED_MODES, "test.drainage",
+                self.drainage, f"'drained' with test.mode = {self.mode!r} (undrained is the "
+                f"constant-volume shear of {', '.join(UNDRAINED_MODES)}; a stages test "
+                f"writes x=volume y=volume)")
+        require(self.cyclic_control in ("strain", "stress"), "test.cyclic_control",
+                self.cyclic_control, "'strain' or 'stress'")
+        require(isinstance(self.cycles, int) and 1 <= self.cycles <= 10_000, "test.cycles",
+                self.cycles, "an integer in [1, 10000]")
+        require(_finite(self.b_value) and 0 <= self.b_value <= 1, "test.b_value", self.b_value,
+                "in [0, 1]")
+        require(_finite(self.axial_stress_max) and self.axial_stress_max >= 0,
+                "test.axial_stress_max", self.axial_stress_max, ">= 0 [Pa]")
+        require(_finite(self.cyclic_amplitude) and self.cyclic_amplitude >= 0,
+                "test.cyclic_amplitude", self.cyclic_amplitude, ">= 0")
+        if self.mode == "cyclic":
+            if self.cyclic_control == "strain":
+                require(0 < self.cyclic_amplitude <= min(0.05, 0.5 * self.axial_strain),
+                        "test.cyclic_amplitude", self.cyclic_amplitude,
+                        "an axial strain in (0, 0.05] and at most half test.axial_strain (the "
+                        "shear's strain limit)")
+            else:
+                require(0 < self.cyclic_amplitude < self.confining_pressure,
+                        "test.cyclic_amplitude", self.cyclic_amplitude,
+                        "a deviator stress in (0, test.confining_pressure) [Pa] (in the "
+                        "extension half q cannot fall below -sigma_r)")
+        if self.mode == "oedometer":
+            require(self.axial_stress_max > self.confining_pressure, "test.axial_stress_max",
+                    self.axial_stress_max, "above test.confining_pressure with test.mode = "
+                    "'oedometer' (the loading starts at sigma_r)")
+        require(self.mode == "stages" or not self.stages, "test.stages", self.stages,
+                "empty unless test.mode = 'stages'")
+        require(self.mode != "stages" or bool(self.stages), "test.stages", self.stages,
+                "a list of stage lines with test.mode = 'stages'")
         require(_finite(self.confining_pressure) and self.confining_pressure > 0,
                 "test.confining_pressure", self.confining_pressure, "a positive stress [Pa]")
         require(_finite(self.strain_rate) and self.strain_rate > 0, "test.strain_rate",
@@ -251,6 +314,9 @@ class TestConfig:
         require(_finite(self.rate_ramp_steps) and (self.rate_ramp_steps == 0
                                                    or self.rate_ramp_steps >= 1),
                 "test.rate_ramp_steps", self.rate_ramp_steps, "0 (off) or >= 1 [steps]")
+        from warpdem.protocol import stages_for
+
+        stages_for(self)  # every stage line checked, one error line for a bad one
 
 
 @dataclass(frozen=True)

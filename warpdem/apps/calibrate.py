@@ -45,7 +45,13 @@ log = logging.getLogger(__name__)
 DEFAULT_TOLERANCES = {"young_modulus": ("relative", 0.05), "young_modulus_50": ("relative", 0.05),
                       "poisson_ratio": ("absolute", 0.02),
                       "peak_friction_angle_deg": ("absolute", 1.0),
-                      "dilatancy_angle_deg": ("absolute", 1.0)}
+                      "dilatancy_angle_deg": ("absolute", 1.0),
+                      "peak_deviator_stress": ("relative", 0.05), "k0": ("absolute", 0.02),
+                      "constrained_modulus": ("relative", 0.05),
+                      "compression_index": ("relative", 0.1), "swelling_index": ("relative", 0.1),
+                      "excess_pore_pressure_final": ("relative", 0.05),
+                      "mean_effective_stress_final": ("relative", 0.05),
+                      "phase_transformation_mean_stress": ("relative", 0.05)}
 """Tolerance of a target given without one."""
 DEFAULT_FREE = ["material.friction_angle_deg=10:40", "material.rolling_stiffness=0:1.5"]
 CANDIDATES = 4096
@@ -299,8 +305,12 @@ def run_calibration(comm, configs, targets: list[Target], free: list[FreeParamet
                 tests.append({"name": test_name(params, p), "values": {}, "config": config})
         rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests",
                                                             group_size, runner)}
-        return [{t.label: rows[test_name(params, t.pressure)].get(t.name, math.nan)
-                 for t in targets} for params in sets]
+        def value(row: dict, name: str) -> float:
+            found = row.get(name)  # None: null in a summary read back (not defined there)
+            return math.nan if found is None else float(found)
+
+        return [{t.label: value(rows[test_name(params, t.pressure)], t.name) for t in targets}
+                for params in sets]
 
     result = calibrate(targets, free, budget, evaluate, comm.size // group_size)
     runner.comm.Free()

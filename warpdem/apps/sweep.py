@@ -30,7 +30,10 @@ log = logging.getLogger(__name__)
 
 PREPARATION_FREE = {"material.friction_angle_deg", "material.rolling_stiffness",
                     "material.rolling_plastic_coefficient", "material.twisting_stiffness",
-                    "test.mode", "test.strain_rate", "test.axial_strain"}
+                    "test.mode", "test.strain_rate", "test.axial_strain", "test.drainage",
+                    "test.cyclic_control", "test.cyclic_amplitude", "test.cycles",
+                    "test.axial_stress_max", "test.b_value", "test.stages",
+                    "test.rate_ramp_steps"}
 """Keys that only act after consolidation (tables ``output`` too)."""
 
 TABLE_KEYS = ["young_modulus", "young_modulus_50", "poisson_ratio", "peak_friction_angle_deg",
@@ -38,6 +41,15 @@ TABLE_KEYS = ["young_modulus", "young_modulus_50", "poisson_ratio", "peak_fricti
               "inertial_number", "stiffness_number", "chang_young_modulus",
               "chang_poisson_ratio", "young_modulus_over_y", "particles", "steps",
               "wall_time_s"]
+MODE_KEYS = ["drainage", "stages_completed", "mean_effective_stress_final",
+             "deviator_stress_final", "excess_pore_pressure_final", "excess_pore_pressure_max",
+             "phase_transformation_mean_stress", "phase_transformation_deviator_stress",
+             "phase_transformation_axial_strain", "cycles_completed", "liquefaction_cycle", "k0",
+             "axial_stress_reached", "constrained_modulus", "compression_index",
+             "swelling_index", "void_ratio_initial", "void_ratio_final", "b_value_at_peak",
+             "lode_angle_deg", "mean_stress_deviation_max"]
+"""Scalar summary keys of the loading protocols (docs/results.md), in sweep.csv when a test
+has them."""
 
 
 def parse_vary(items: list[str]) -> list[tuple[str, list]]:
@@ -184,12 +196,13 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
 def write_table(path: Path, rows: list[dict], keys: list[str]) -> None:
     """sweep.csv: one row per test, the varied values then the summary values."""
     tmp = path.with_suffix(".csv.tmp")
+    columns = TABLE_KEYS + [k for k in MODE_KEYS if any(k in row for row in rows)]
     with open(tmp, "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["name", *keys, *TABLE_KEYS])
+        writer.writerow(["name", *keys, *columns])
         for row in rows:
             writer.writerow([row["name"], *[row.get(k) for k in keys],
-                             *[row.get(k) for k in TABLE_KEYS]])
+                             *[row.get(k) for k in columns]])
     tmp.replace(path)
 
 

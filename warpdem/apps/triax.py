@@ -35,9 +35,10 @@ from warpdem.diagnostics import diagnostics, escaped, measure_contacts
 from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
+from warpdem.protocol import STRESS_CONDITIONS, planned_strain, stages_for
 from warpdem.recorder import Recorder
 from warpdem.simulation import Simulation, UnstableError
-from warpdem.walls.servo import WallServo
+from warpdem.walls.servo import AxisControl, WallServo
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +79,7 @@ def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
         raise ConfigError(f"{where}: a triaxial test needs at least {MIN_SPHERES} spheres "
                           f"(with fewer, no sphere lies two diameters from every wall)")
     dt = LAWS[m.contact_law].time_step(m, r_min, config.run.dt_factor)
-    steps = t.axial_strain / (t.strain_rate * dt)
+    steps = planned_strain(t, stages_for(t)) / (t.strain_rate * dt)
     if steps > t.max_steps:
         raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: plans {steps:.3g} shear steps "
                           f"(dt {dt:.3g} s), more than test.max_steps = {t.max_steps}: raise "
@@ -122,6 +123,8 @@ class Triaxial:
         self._shear_from: tuple[int, float] | None = None
         self.recorder = Recorder()
         self.phase = GENERATE
+        self.stages = stages_for(config.test)
+        """The shear's stages (warpdem/protocol.py)."""
         self.sim: Simulation | None = None
         self.start_time = time.perf_counter()
         self.info: dict = {}
@@ -182,7 +185,9 @@ class Triaxial:
         volume = float(np.prod(sim.walls.lengths))
         porosity = 1.0 - d["solid_volume"] / volume
         self.recorder.add(
-            step=sim.step_count, time=sim.time, phase=self.phase, stress_xx=sxx, stress_yy=syy,
+            step=sim.step_count, time=sim.time, phase=self.phase,
+            stage=self.loop.get("stage", -1) if self.phase == SHEAR else -1,
+            stress_xx=sxx, stress_yy=syy,
             stress_zz=szz, deviator_stress=szz - 0.5 * (sxx + syy),
             mean_stress=(sxx + syy + szz) / 3.0, porosity=porosity,
             coordination_number=d["coordination_number"], unbalanced_force=d["unbalanced_force"],
@@ -351,43 +356,106 @@ class Triaxial:
         return interior_porosity(spheres["position"], spheres["radius"], self.sim.walls.lower,
                                  self.sim.walls.upper, margin)
 
+    def record_interval(self) -> tuple[int, int]:
+        """(steps between recorded rows, steps between checks of the stage's end) of the
+        shear: a row every output.strain_interval of axial strain (at most record_interval
+        steps; a cyclic strain test at least 50 rows per amplitude), and for stages that end
+        on a stress a check 20 times per row (a stress moves fast per unit strain)."""
+        c = self.config
+        strain = c.output.strain_interval
+        if c.test.mode == "cyclic" and c.test.cyclic_control == "strain":
+            strain = min(strain, c.test.cyclic_amplitude / 50.0)
+        rate = max(abs(rule.value) for stage in self.stages for rule in stage.axes
+                   if rule.kind == "rate")
+        interval = max(1, min(c.output.record_interval, int(strain / (rate * self.sim.dt))))
+        check = interval
+        if any(stage.until in STRESS_CONDITIONS for stage in self.stages):
+            check = max(1, interval // 20)
+            interval = check * max(1, interval // check)
+        return interval, check
+
+    def begin_stage(self, index: int) -> None:
+        """Set the walls to the axis controls of stage ``index`` (warpdem/protocol.py)."""
+        walls = self.sim.walls
+        ramp = self.config.test.rate_ramp_steps
+        coupled = {"volume": AxisControl.VOLUME, "mean_stress": AxisControl.MEAN_STRESS,
+                   "b_value": AxisControl.B_VALUE}
+        for axis, rule in enumerate(self.stages[index].axes):
+            if rule.kind == "stress":
+                walls.set_stress((axis,), rule.value)
+            elif rule.kind == "rate":
+                walls.set_strain_rate(axis, rule.value, ramp)
+            elif rule.kind == "fixed":
+                walls.fix((axis,))
+            else:
+                walls.set_coupled(axis, coupled[rule.kind], rule.value)
+
+    def stage_ended(self, strain: float) -> bool:
+        """Whether the current stage's end condition holds (``strain``: axial true strain
+        since the start of shearing)."""
+        stage = self.stages[self.loop["stage"]]
+        if stage.until == "steps":
+            return self.sim.step_count - self.loop["stage_start"] >= stage.value
+        s = self.stresses()
+        szz = 0.5 * (s[4] + s[5])
+        values = {"axial_strain": strain, "axial_stress": szz,
+                  "deviator_stress": szz - 0.25 * (s[0] + s[1] + s[2] + s[3])}
+        return (values[stage.until] - stage.value) * stage.direction >= 0.0
+
     def shear(self, resume: bool = False) -> None:
-        """Phase 3: constant-strain-rate compression or extension, lateral walls at sigma_r."""
+        """Phase 3: the stages of the loading protocol (warpdem/protocol.py), until the last
+        ends or |axial strain| reaches test.axial_strain."""
         c = self.config
         sim = self.sim
-        target = c.test.axial_strain
-        steps_total = int(math.ceil(target / (c.test.strain_rate * sim.dt)
+        limit = c.test.axial_strain
+        steps_total = int(math.ceil(planned_strain(c.test, self.stages) / (c.test.strain_rate
+                                                                           * sim.dt)
                                     + c.test.rate_ramp_steps))
         if not resume:
             self.phase = SHEAR
-            rate = c.test.strain_rate if c.test.mode == "compression" else -c.test.strain_rate
-            sim.walls.set_stress((0, 1), c.test.confining_pressure)
-            sim.walls.set_strain_rate(2, rate, c.test.rate_ramp_steps)
-            interval = max(1, min(c.output.record_interval,
-                                  int(c.output.strain_interval / (c.test.strain_rate * sim.dt))))
+            interval, check = self.record_interval()
             self.loop = {"start": sim.step_count, "length0": float(sim.walls.lengths[2]),
-                         "interval": interval,
+                         "interval": interval, "check": check, "stage": 0,
+                         "stage_start": sim.step_count,
                          "next_progress": sim.step_count + c.run.progress_interval}
+            self.begin_stage(0)
             sim.mark_shear_start()
             self.record()
-            log.info("shear: %s at %g 1/s to %g axial strain: about %d steps, a row every %d",
-                     c.test.mode, c.test.strain_rate, target, steps_total, interval)
+            log.info("shear: %s, %d stage(s), at %g 1/s: about %d steps, a row every %d",
+                     c.test.mode, len(self.stages), c.test.strain_rate, steps_total, interval)
         loop = self.loop
         self._shear_from = (sim.step_count, time.perf_counter())
         while True:
-            sim.step(loop["interval"])
-            strain = abs(math.log(loop["length0"] / float(sim.walls.lengths[2])))
-            self.record()
+            sim.step(loop["check"])
+            strain = math.log(loop["length0"] / float(sim.walls.lengths[2]))
+            ended = self.stage_ended(strain)
+            at_limit = abs(strain) >= limit
+            due = (sim.step_count - loop["start"]) % loop["interval"] == 0
+            if due or ended or at_limit:
+                self.record()
             if sim.step_count >= loop["next_progress"]:
                 loop["next_progress"] += c.run.progress_interval
                 done = sim.step_count - loop["start"]
                 elapsed = time.perf_counter() - self._shear_from[1]
                 timed = sim.step_count - self._shear_from[0]
                 left = elapsed / max(timed, 1) * max(steps_total - done, 0)
-                self._progress("shear", f"eps_a {strain:.4f}  left {left:.0f} s")
-            if strain >= target:
+                self._progress("shear", f"stage {loop['stage'] + 1}/{len(self.stages)}  "
+                               f"eps_a {strain:.4f}  left {left:.0f} s")
+            if ended:
+                loop["stage"] += 1
+                if loop["stage"] == len(self.stages):
+                    break
+                loop["stage_start"] = sim.step_count
+                self.begin_stage(loop["stage"])
+            if at_limit:
+                if len(self.stages) > 1 or not ended:
+                    log.warning("shear: |axial strain| reached test.axial_strain = %g in stage "
+                                "%d of %d: the shear ends here", limit,
+                                min(loop["stage"] + 1, len(self.stages)), len(self.stages))
                 break
-            self.after_record()
+            if due or ended:
+                self.after_record()
+        self.info["stages_completed"] = loop["stage"]
         self.timing = self.totals()
         self.start_time = time.perf_counter()
         self._shear_from = None
@@ -441,7 +509,7 @@ class Triaxial:
         c = self.config
         sim = self.sim
         series = self.recorder.series()
-        values = analyze(series, c.test.mode)
+        values = analyze(series, c.test)
         totals = self.totals()
         wall_time = totals["wall_time_s"]
         shear_time = totals["shear_seconds"]
@@ -460,8 +528,11 @@ class Triaxial:
             stiffness_number = numbers["stiffness_number"]
             e_over_y = values["young_modulus"] / c.material.young_modulus
         summary = {
-            "mode": c.test.mode, "confining_pressure": c.test.confining_pressure,
-            "particles": n, "ranks": self.comm.size, "steps": sim.step_count,
+            "mode": c.test.mode, "drainage": c.test.drainage,
+            "confining_pressure": c.test.confining_pressure,
+            "stages_completed": self.info.get("stages_completed"),
+            "stages": len(self.stages), "particles": n, "ranks": self.comm.size,
+            "steps": sim.step_count,
             "wall_time_s": wall_time, "porosity_initial": self.info["porosity_initial"],
             "porosity_interior": self.info["porosity_interior"],
             **values,

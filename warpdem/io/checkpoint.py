@@ -31,7 +31,7 @@ from warpdem.parallel.reduce import gather_by_pid
 from warpdem.phases import FINISHED
 
 FORMAT = "warpdem-checkpoint"
-VERSION = 3
+VERSION = 4
 LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-CURVE_COLUMNS = ["step", "time", "phase", "axial_strain", "volumetric_strain", "stress_xx",
+CURVE_COLUMNS = ["step", "time", "phase", "stage", "axial_strain", "volumetric_strain",
+                 "stress_xx",
                  "stress_yy", "stress_zz", "deviator_stress", "mean_stress", "porosity",
                  "coordination_number", "unbalanced_force"]
 
@@ -68,46 +69,25 @@ def write_curves(path: Path, series: dict) -> None:
     os.replace(tmp, path)
 
 
+def plain(value):
+    """``value`` with NumPy scalars as Python ones and NaN as None, in nested dicts and
+    lists (JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return plain(value.item())
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain(v) for v in value]
+    return value
+
+
 def write_json(path: Path, data: dict) -> None:
     """JSON with NaN written as null."""
-    def clean(value):
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        if isinstance(value, np.generic):
-            return clean(value.item())
-        return value
-
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps({k: clean(v) for k, v in data.items()}, indent=2) + "\n")
+    tmp.write_text(json.dumps(plain(data), indent=2) + "\n")
     os.replace(tmp, path)
-
-
-def write_plots(directory: Path, curves: dict, summary: dict) -> list[Path]:
-    """plots/response.png: q and eps_v against eps_a (the paper's Figure 3)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory.mkdir(parents=True, exist_ok=True)
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
-    ea = 100 * curves["axial_strain"]
-    top.plot(ea, curves["deviator_stress"] / 1e3, "k-")
-    top.set_ylabel("deviator stress q [kPa]")
-    top.set_title(f"triaxial {summary['mode']}, sigma_r = {summary['confining_pressure'] / 1e3:g}"
-                  f" kPa, phi_m = {summary['peak_friction_angle_deg']:.1f} deg")
-    bottom.plot(ea, 100 * curves["volumetric_strain"], "k-")
-    bottom.set_xlabel("axial strain [%]")
-    bottom.set_ylabel("volumetric strain [%] (contraction +)")
-    bottom.set_title(f"psi = {summary['dilatancy_angle_deg']:.1f} deg, "
-                     f"nu = {summary['poisson_ratio']:.2f}")
-    for ax in (top, bottom):
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = directory / "response.png"
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return [path]
 
 
 def write_outputs(test, out: Path, summary: dict | None, attrs: dict) -> None:
@@ -125,5 +105,6 @@ def write_outputs(test, out: Path, summary: dict | None, attrs: dict) -> None:
         write_json(out / "summary.json", summary)
         if test.config.output.plots:
             from warpdem.analysis import shear_curves
+            from warpdem.io.plots import write_plots
 
-            write_plots(out / "plots", shear_curves(series), summary)
+            write_plots(out / "plots", shear_curves(series), summary, test.config.test)

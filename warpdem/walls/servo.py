@@ -11,6 +11,13 @@ its contacts and A its current area (compression positive):
 With no contact (K = 0) the wall moves inward at v_max. The inputs F and K are exact sums, so
 the servo takes the same decisions on any number of ranks.
 
+Coupled axes (warpdem/protocol.py), computed from this step's wall stresses s (exact sums):
+    MEAN_STRESS  goal = (3 p - sum of s over the other axes) / (number of MEAN_STRESS axes)
+    B_VALUE      goal = goal_3 + b (s_1 - goal_3), s_1 of the STRAIN_RATE axis, goal_3 the goal
+                 of the STRESS axis
+and then servo-controlled as STRESS axes; VOLUME axes scale their lengths by one factor after
+the other axes moved, so that the box volume stays the one set by ``keep_volume``.
+
 Strain-rate walls start from rest; each step their rate approaches the target by
     rate += (target - rate) / ramp_steps
 (YADE TriaxialStressController's strainDamping = 1 - 1 / ramp_steps; 0 = the target at once),
@@ -33,6 +40,16 @@ class AxisControl(enum.IntEnum):
     STRAIN_RATE = 3
     """Both walls move at a true strain rate (positive = compression) that approaches its
     target exponentially from rest (ramp_steps, YADE's strainDamping)."""
+    VOLUME = 4
+    """Lengths scaled with the other VOLUME axes to keep the box volume."""
+    MEAN_STRESS = 5
+    """Servo-controlled to the stress that makes the mean stress the coupling value."""
+    B_VALUE = 6
+    """Servo-controlled to sigma_3 + b (sigma_1 - sigma_3), b the coupling value."""
+
+
+SERVOED = (AxisControl.STRESS, AxisControl.MEAN_STRESS, AxisControl.B_VALUE)
+"""Controls moved by the stress servo."""
 
 
 class WallServo:
@@ -61,6 +78,10 @@ class WallServo:
         """Strain rates of the last step, on their way to the targets [1/s]."""
         self.ramp_steps = np.zeros(3)
         """Time constants of the rate ramps [steps]; 0 = no ramp."""
+        self.coupling = np.zeros(3)
+        """Mean stress [Pa] of MEAN_STRESS axes, b [-] of a B_VALUE axis."""
+        self.volume = 0.0
+        """Box volume kept by VOLUME axes [m^3]."""
         self.previous = np.zeros(6)
         self.velocity = np.zeros(6)
         """Inward wall speeds of the last step [m/s]."""
@@ -88,16 +109,42 @@ class WallServo:
     def set_strain_rate(self, axis: int, rate: float, ramp_steps: float = 0.0) -> None:
         """Move both walls of ``axis`` at true strain rate ``rate`` [1/s] (positive shortens),
         reached from rest with the time constant ``ramp_steps`` [steps] (0 = at once)."""
+        moving = self.control[axis] == AxisControl.STRAIN_RATE
         self.control[axis] = AxisControl.STRAIN_RATE
         self.strain_rate[axis] = rate
         self.ramp_steps[axis] = ramp_steps
-        self.current_rate[axis] = 0.0 if ramp_steps > 0 else rate
+        if ramp_steps == 0:
+            self.current_rate[axis] = rate
+        elif not moving:
+            self.current_rate[axis] = 0.0  # from rest; an axis already moving turns smoothly
+
+    def set_coupled(self, axis: int, control: AxisControl, value: float = 0.0) -> None:
+        """Couple ``axis`` to the others: VOLUME (the volume of now), MEAN_STRESS (``value``
+        the mean stress [Pa]) or B_VALUE (``value`` = b)."""
+        self.control[axis] = control
+        self.coupling[axis] = value
+        if control == AxisControl.VOLUME:
+            self.volume = float(np.prod(self.lengths))
+
+    def coupled_goals(self, stress: np.ndarray) -> None:
+        """Goals of the MEAN_STRESS and B_VALUE axes from the axis stresses ``stress`` [Pa]."""
+        mean_axes = [a for a in range(3) if self.control[a] == AxisControl.MEAN_STRESS]
+        if mean_axes:
+            others = sum(stress[a] for a in range(3) if a not in mean_axes)
+            goal = (3.0 * self.coupling[mean_axes[0]] - others) / len(mean_axes)
+            self.goal[mean_axes] = goal
+        for axis in range(3):
+            if self.control[axis] == AxisControl.B_VALUE:
+                major = self.control.index(AxisControl.STRAIN_RATE)
+                minor = self.control.index(AxisControl.STRESS)
+                self.goal[axis] = self.goal[minor] + self.coupling[axis] * (
+                    stress[major] - self.goal[minor])
 
     def fix(self, axes=(0, 1, 2)) -> None:
         """Stop the walls of ``axes``."""
         for axis in axes:
             self.control[axis] = AxisControl.FIXED
-        self.previous[:] = 0.0
+            self.previous[2 * axis: 2 * axis + 2] = 0.0
 
     def advance(self, wall_force: np.ndarray, wall_stiffness: np.ndarray, dt: float) -> None:
         """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step."""
@@ -105,6 +152,9 @@ class WallServo:
         lengths = self.lengths
         step_limit = self.max_velocity * dt
         inward = np.zeros(6)
+        if AxisControl.MEAN_STRESS in self.control or AxisControl.B_VALUE in self.control:
+            wall_stress = self.stresses(wall_force)
+            self.coupled_goals(0.5 * (wall_stress[0::2] + wall_stress[1::2]))
         for axis in range(3):
             mode = self.control[axis]
             if mode == AxisControl.STRAIN_RATE:
@@ -114,7 +164,7 @@ class WallServo:
                 # d ln L = -rate dt, shared between the two walls
                 shift = 0.5 * lengths[axis] * (1.0 - np.exp(-self.current_rate[axis] * dt))
                 inward[2 * axis] = inward[2 * axis + 1] = shift
-            elif mode == AxisControl.STRESS:
+            elif mode in SERVOED:
                 for w in (2 * axis, 2 * axis + 1):
                     error = self.goal[axis] * areas[axis] - wall_force[w]
                     if wall_stiffness[w] > 0.0:
@@ -124,6 +174,14 @@ class WallServo:
                     delta = min(max(delta, -step_limit), step_limit)
                     inward[w] = (1.0 - self.stress_damping) * delta + self.memory * self.previous[w]
                     self.previous[w] = inward[w]
+        volume_axes = [a for a in range(3) if self.control[a] == AxisControl.VOLUME]
+        if volume_axes:
+            moved = lengths - inward[0::2] - inward[1::2]
+            fixed_part = np.prod([moved[a] for a in range(3) if a not in volume_axes])
+            free_part = np.prod([lengths[a] for a in volume_axes])
+            scale = (self.volume / (fixed_part * free_part)) ** (1.0 / len(volume_axes))
+            for a in volume_axes:
+                inward[2 * a] = inward[2 * a + 1] = 0.5 * lengths[a] * (1.0 - scale)
         self.lower += inward[0::2]
         self.upper -= inward[1::2]
         self.velocity = inward / dt
@@ -133,8 +191,10 @@ class WallServo:
                    max_velocity: float) -> "WallServo":
         """The servo a ``state()`` describes (a restart), with these settings."""
         servo = cls(state["lower"], state["upper"], stress_damping, memory, max_velocity)
-        for name in ("previous", "goal", "strain_rate", "current_rate", "ramp_steps"):
+        for name in ("previous", "goal", "strain_rate", "current_rate", "ramp_steps",
+                     "coupling"):
             getattr(servo, name)[:] = state[name]
+        servo.volume = float(state["volume"])
         servo.control = [AxisControl(int(v)) for v in state["control"]]
         return servo
 
@@ -144,4 +204,5 @@ class WallServo:
                 "previous": self.previous.copy(), "goal": self.goal.copy(),
                 "strain_rate": self.strain_rate.copy(),
                 "current_rate": self.current_rate.copy(), "ramp_steps": self.ramp_steps.copy(),
+                "coupling": self.coupling.copy(), "volume": self.volume,
                 "control": np.array([int(c) for c in self.control])}

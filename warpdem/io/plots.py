@@ -1,0 +1,104 @@
+"""plots/*.png of a finished test (matplotlib, Agg): the response of every mode and the
+figures of its protocol (docs/results.md lists them)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from warpdem.analysis import cyclic_values, pore_pressure
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    for ax in fig.axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    fig.clf()
+    return path
+
+
+def _angle(summary: dict, key: str) -> str:
+    value = summary.get(key)
+    return f"{value:.1f} deg" if isinstance(value, float) else "n/a"
+
+
+def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path]:
+    """response.png (q and eps_v against eps_a, the paper's Figure 3) and stress_path.png
+    (q against p) for every mode; loops.png and cycles.png for cyclic tests, oedometer.png
+    (K0 path and e - log sigma'_v) for oedometer tests. ``test``: the TestConfig."""
+    plt = _pyplot()
+    directory.mkdir(parents=True, exist_ok=True)
+    ea = 100 * curves["axial_strain"]
+    title = (f"{summary['mode']} ({summary.get('drainage', 'drained')}), sigma_c = "
+             f"{summary['confining_pressure'] / 1e3:g} kPa")
+    written = []
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6, 7), sharex=True)
+    top.plot(ea, curves["deviator_stress"] / 1e3, "k-")
+    top.set_ylabel("deviator stress q [kPa]")
+    top.set_title(f"{title}, phi_m = {_angle(summary, 'peak_friction_angle_deg')}")
+    bottom.plot(ea, 100 * curves["volumetric_strain"], "k-")
+    bottom.set_xlabel("axial strain [%]")
+    bottom.set_ylabel("volumetric strain [%] (contraction +)")
+    bottom.set_title(f"psi = {_angle(summary, 'dilatancy_angle_deg')}")
+    written.append(_save(fig, directory / "response.png"))
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    ax.plot(curves["mean_stress"] / 1e3, curves["deviator_stress"] / 1e3, "k-")
+    ax.set_xlabel("mean effective stress p' [kPa]")
+    ax.set_ylabel("deviator stress q [kPa]")
+    ax.set_title(f"stress path: {title}")
+    if test.drainage == "undrained":
+        ax.plot(curves["mean_stress"][:1] / 1e3, curves["deviator_stress"][:1] / 1e3, "ko")
+        u = pore_pressure(curves, test.confining_pressure)
+        ax.set_title(f"{title}\nfinal excess pore pressure u = {u[-1] / 1e3:.1f} kPa")
+    written.append(_save(fig, directory / "stress_path.png"))
+
+    if test.mode == "cyclic":
+        fig, ax = plt.subplots(figsize=(6, 5))
+        ax.plot(ea, curves["deviator_stress"] / 1e3, "k-", lw=0.8)
+        ax.set_xlabel("axial strain [%]")
+        ax.set_ylabel("deviator stress q [kPa]")
+        ax.set_title(f"hysteresis loops: {title}")
+        written.append(_save(fig, directory / "loops.png"))
+        rows = [r for r in cyclic_values(curves, test)["cycles"] if r["complete"]]
+        if rows:
+            k = [r["cycle"] for r in rows]
+            fig, (a, b, c) = plt.subplots(3, 1, figsize=(6, 8), sharex=True)
+            a.plot(k, [r["secant_modulus"] / 1e6 for r in rows], "ko-")
+            a.set_ylabel("secant modulus [MPa]")
+            b.plot(k, [100 * r["damping_ratio"] for r in rows], "ko-")
+            b.set_ylabel("damping ratio D [%]")
+            if test.drainage == "undrained":
+                c.plot(k, [r["pore_pressure_ratio"] for r in rows], "ko-")
+                c.set_ylabel("pore pressure ratio r_u [-]")
+            else:
+                c.plot(k, [100 * r["volumetric_strain"] for r in rows], "ko-")
+                c.set_ylabel("volumetric strain [%]")
+            c.set_xlabel("cycle")
+            written.append(_save(fig, directory / "cycles.png"))
+
+    if test.mode == "oedometer":
+        sv, sh = curves["axial_stress"], curves["lateral_stress"]
+        e = curves["porosity"] / (1.0 - curves["porosity"])
+        fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.5))
+        a.plot(sv / 1e3, sh / sv, "k-")
+        a.set_xlabel("sigma'_v [kPa]")
+        a.set_ylabel("K0 = sigma'_h / sigma'_v [-]")
+        a.set_title(f"K0 path, K0 at the top = {summary.get('k0', np.nan):.3f}")
+        b.semilogx(sv / 1e3, e, "k-")
+        b.set_xlabel("sigma'_v [kPa]")
+        b.set_ylabel("void ratio e [-]")
+        b.set_title(f"Cc = {summary.get('compression_index', np.nan):.4f}, "
+                    f"Cs = {summary.get('swelling_index', np.nan):.4f}")
+        written.append(_save(fig, directory / "oedometer.png"))
+    plt.close("all")
+    return written

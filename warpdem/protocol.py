@@ -1,0 +1,209 @@
+"""Loading protocols: the shear of a test as a sequence of stages (docs/protocols.md).
+
+A stage says how each axis of the box is controlled and when the stage ends. It is written as
+one line of ``name=value`` words, e.g. ``"x=stress:100e3 y=stress:100e3 z=rate:7.3
+until=axial_strain:0.2"``; an axis a stage leaves out keeps the control of the stage before.
+
+Axis controls (z is the axial axis, x and y the lateral ones):
+- ``stress:P``       both walls servo-controlled to P [Pa] (YADE's servo, warpdem/walls/servo.py);
+- ``rate:R``         both walls at a true strain rate R [1/s], positive shortens the axis;
+- ``fixed``          the walls do not move;
+- ``volume``         the axes marked so keep the box volume of the start of the stage (their
+                     lengths scale together: the constant-volume, undrained test of DEM practice);
+- ``mean_stress:P``  the axes marked so are servo-controlled to the one stress that makes the
+                     mean stress (s_xx + s_yy + s_zz) / 3 equal P [Pa];
+- ``b_value:B``      servo-controlled to s_3 + B (s_1 - s_3): s_1 the stress of the rate axis,
+                     s_3 the goal of the stress axis (the true triaxial test's intermediate axis).
+End conditions (``until``), read every check (warpdem/apps/triax.py):
+- ``axial_strain:E`` the axial true strain since the start of shearing, ln(L_z0 / L_z) [-];
+- ``axial_stress:S`` s_zz [Pa];  ``deviator_stress:Q`` q = s_zz - (s_xx + s_yy) / 2 [Pa];
+- ``steps:N``        N steps since the start of the stage.
+The first three need z at a rate: the stage ends when the value is crossed in the direction
+of that rate (at or above it for a positive rate, at or below for a negative one).
+
+The named test modes (test.mode) are built here from the test settings, so every mode runs
+through the same stage loop and restart logic.
+"""
+
+from dataclasses import dataclass
+
+from warpdem.config import ConfigError, TestConfig
+
+AXES = ("x", "y", "z")
+AXIS_KINDS = ("stress", "rate", "fixed", "volume", "mean_stress", "b_value")
+"""Axis controls; the last three couple an axis to the others."""
+VALUED = {"stress", "rate", "mean_stress", "b_value"}
+UNTIL_KINDS = ("axial_strain", "axial_stress", "deviator_stress", "steps")
+STRESS_CONDITIONS = {"axial_stress", "deviator_stress"}
+"""Conditions checked more often than a record (a stress moves fast per unit strain)."""
+
+
+@dataclass(frozen=True)
+class AxisRule:
+    """The control of one axis."""
+
+    kind: str
+    value: float = 0.0
+    """Stress [Pa], strain rate [1/s], mean stress [Pa] or b [-], by kind."""
+
+    def text(self) -> str:
+        return f"{self.kind}:{self.value!r}" if self.kind in VALUED else self.kind
+
+
+@dataclass(frozen=True)
+class Stage:
+    """The controls of the three axes and the end condition of one stage."""
+
+    axes: tuple[AxisRule, AxisRule, AxisRule]
+    until: str
+    value: float
+    """Threshold of ``until`` (strain [-], stress [Pa] or steps)."""
+
+    @property
+    def direction(self) -> float:
+        """+1 when z shortens (the threshold is reached from below), -1 when it lengthens."""
+        z = self.axes[2]
+        return 1.0 if z.kind != "rate" or z.value > 0 else -1.0
+
+    def text(self) -> str:
+        axes = " ".join(f"{a}={rule.text()}" for a, rule in zip(AXES, self.axes))
+        value = int(self.value) if self.until == "steps" else repr(self.value)
+        return f"{axes} until={self.until}:{value}"
+
+    def check(self, where: str) -> None:
+        """ConfigError when the controls cannot be run together."""
+        kinds = [rule.kind for rule in self.axes]
+        rates = [k for k in kinds if k == "rate"]
+        if self.until != "steps" and self.axes[2].kind != "rate":
+            raise ConfigError(f"{where}: until={self.until} needs z=rate:R (the condition is "
+                              f"crossed in the direction of the axial rate)")
+        if "volume" in kinds:
+            if kinds.count("volume") == 3 or not rates:
+                raise ConfigError(f"{where}: a constant-volume stage needs an axis at a rate "
+                                  f"that the volume axes follow")
+        if "mean_stress" in kinds:
+            values = {rule.value for rule in self.axes if rule.kind == "mean_stress"}
+            if len(values) > 1 or kinds.count("mean_stress") == 3:
+                raise ConfigError(f"{where}: mean_stress axes must share one value and leave "
+                                  f"one axis with another control")
+        if "b_value" in kinds:
+            if kinds.count("b_value") != 1 or len(rates) != 1 or kinds.count("stress") != 1:
+                raise ConfigError(f"{where}: b_value needs exactly one rate axis (sigma_1) and "
+                                  f"one stress axis (sigma_3) beside it")
+
+
+def _number(text: str, where: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"{where}: {text!r} is not a number") from None
+    if value != value or abs(value) == float("inf"):
+        raise ConfigError(f"{where}: {text!r} must be finite")
+    return value
+
+
+def parse_axis(text: str, where: str) -> AxisRule:
+    """An axis control from ``kind[:value]`` (see the module docstring)."""
+    kind, _, raw = text.partition(":")
+    if kind not in AXIS_KINDS:
+        raise ConfigError(f"{where}: unknown axis control {kind!r}; choose from "
+                          f"{', '.join(AXIS_KINDS)}")
+    if (kind in VALUED) != bool(raw):
+        need = "needs a value (kind:value)" if kind in VALUED else "takes no value"
+        raise ConfigError(f"{where}: {kind} {need}")
+    value = _number(raw, where) if raw else 0.0
+    if kind in ("stress", "mean_stress") and value <= 0:
+        raise ConfigError(f"{where}: {kind} must be a positive stress [Pa]")
+    if kind == "rate" and value == 0:
+        raise ConfigError(f"{where}: rate must be non-zero [1/s] (use fixed for no motion)")
+    if kind == "b_value" and not 0 <= value <= 1:
+        raise ConfigError(f"{where}: b_value must be in [0, 1]")
+    return AxisRule(kind, value)
+
+
+def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
+    """A stage from its line; axes it leaves out keep ``previous``'s controls."""
+    axes = dict(zip(AXES, previous.axes)) if previous is not None else {}
+    until = None
+    for word in text.split():
+        name, eq, raw = word.partition("=")
+        if not eq or name not in AXES + ("until",):
+            raise ConfigError(f"{where}: {word!r} must be x=, y=, z= or until=")
+        if name == "until":
+            kind, _, number = raw.partition(":")
+            if kind not in UNTIL_KINDS or not number:
+                raise ConfigError(f"{where}: until={raw!r} must be one of "
+                                  f"{', '.join(k + ':VALUE' for k in UNTIL_KINDS)}")
+            value = _number(number, where)
+            if kind == "steps" and (value < 1 or value != int(value)):
+                raise ConfigError(f"{where}: until=steps needs a whole number >= 1")
+            until = (kind, value)
+        else:
+            axes[name] = parse_axis(raw, where)
+    missing = [a for a in AXES if a not in axes]
+    if missing:
+        raise ConfigError(f"{where}: the first stage must control every axis "
+                          f"(missing {', '.join(missing)})")
+    if until is None:
+        raise ConfigError(f"{where}: needs until=KIND:VALUE")
+    stage = Stage(tuple(axes[a] for a in AXES), *until)
+    stage.check(where)
+    return stage
+
+
+def parse_stages(lines: list[str]) -> list[Stage]:
+    """Stages from their lines (test.stages), each checked."""
+    stages: list[Stage] = []
+    for k, text in enumerate(lines):
+        if not isinstance(text, str):
+            raise ConfigError(f"test.stages[{k}] = {text!r}: must be a string")
+        stages.append(parse_stage(text, stages[-1] if stages else None, f"test.stages[{k}]"))
+    return stages
+
+
+def stage_lines(test: TestConfig) -> list[str]:
+    """The stage lines of the test mode (test.mode = 'stages': test.stages as written)."""
+    sigma, rate = repr(test.confining_pressure), test.strain_rate
+    lateral = ("x=volume y=volume" if test.drainage == "undrained"
+               else f"x=stress:{sigma} y=stress:{sigma}")
+    mode = test.mode
+    if mode == "stages":
+        return list(test.stages)
+    if mode in ("compression", "extension"):
+        sign = 1.0 if mode == "compression" else -1.0
+        return [f"{lateral} z=rate:{sign * rate!r} until=axial_strain:{sign * test.axial_strain!r}"]
+    if mode == "cyclic":
+        a = test.cyclic_amplitude
+        until = "axial_strain" if test.cyclic_control == "strain" else "deviator_stress"
+        up, down = f"z=rate:{rate!r} until={until}:{a!r}", f"z=rate:{-rate!r} until={until}:{-a!r}"
+        return ([f"{lateral} {up}"] + [down, up] * test.cycles
+                + [f"z=rate:{-rate!r} until={until}:0.0"])
+    if mode == "oedometer":
+        return [f"x=fixed y=fixed z=rate:{rate!r} until=axial_stress:{test.axial_stress_max!r}",
+                f"z=rate:{-rate!r} until=axial_stress:{sigma}"]
+    if mode == "true_triaxial":
+        return [f"x=stress:{sigma} y=b_value:{test.b_value!r} z=rate:{rate!r} "
+                f"until=axial_strain:{test.axial_strain!r}"]
+    if mode == "constant_p":
+        return [f"x=mean_stress:{sigma} y=mean_stress:{sigma} z=rate:{rate!r} "
+                f"until=axial_strain:{test.axial_strain!r}"]
+    raise ConfigError(f"test.mode = {mode!r}: no protocol")
+
+
+def stages_for(test: TestConfig) -> list[Stage]:
+    """The checked stages of a test."""
+    return parse_stages(stage_lines(test))
+
+
+def planned_strain(test: TestConfig, stages: list[Stage]) -> float:
+    """Axial strain path length of the stages [-]: the distance between successive strain
+    thresholds, test.axial_strain for a stage that ends on a stress or a step count (an
+    upper bound: the shear also ends there)."""
+    total, at = 0.0, 0.0
+    for stage in stages:
+        if stage.until == "axial_strain":
+            total += abs(stage.value - at)
+            at = stage.value
+        else:
+            total += test.axial_strain
+    return total
