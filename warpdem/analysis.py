@@ -95,6 +95,15 @@ def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
     c = shear_curves(series)
     values = triaxial_values(c, shear_sign(test), elastic_strain, window_strain,
                              principal=test.mode == "true_triaxial")
+    first = c["stage"] == 0
+    if not first.all():
+        # the elastic fits (and a cyclic test's E50) belong to the first loading: a later
+        # stage can come back into the fit range (a reversal, a cycle)
+        initial = triaxial_values({k: v[first] for k, v in c.items()}, shear_sign(test),
+                                  elastic_strain, window_strain)
+        keys = ["young_modulus", "poisson_ratio"] + (["young_modulus_50"]
+                                                     if test.mode == "cyclic" else [])
+        values |= {k: initial[k] for k in keys}
     if test.mode == "oedometer":
         values = dict.fromkeys(TRIAXIAL_KEYS, math.nan) | oedometer_values(c)
     if test.drainage == "undrained":
