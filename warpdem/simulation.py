@@ -9,8 +9,9 @@ One step (every rank, in lock-step):
 5. walls move (servo / strain rate) from this step's exact wall forces;
 6. the largest displacement since the build plus the radius growth decides a rebuild at the
    next step when it exceeds skin / 2.
-Steps 4 and 6 share one collective (an Allgather of 19 integers), started after the integration
-and completed after the next step's ghost refresh (one wait per step for the other ranks). A
+Steps 4 and 6 share one collective (two non-blocking Allreduces, O(log P): a SUM of the 18
+wall integers and a MAX of the displacement's bit pattern), started after the integration and
+completed after the next step's ghost refresh (one wait per step for the other ranks). A
 step launches two (gather: three) recorded kernels and reads two small status arrays; it
 allocates nothing.
 """
@@ -106,9 +107,9 @@ class Simulation:
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
         self._step_buffer = np.zeros(19, dtype=np.int64)
-        self._step_gather = np.zeros((comm.size, 19), dtype=np.int64)
+        self._step_reduced = np.zeros(19, dtype=np.int64)
         self._pending = False
-        self._request = None
+        self._requests: list = []
         self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
         self.stiffness_resolution = 0.0
         """Set from the law's typical wall stiffness at the first ``load`` (or ``resume``)."""
@@ -321,7 +322,12 @@ class Simulation:
         local[:18] = self.wall_sum.numpy()
         local[18:] = np.array([moved], dtype=np.float64).view(np.int64)
         if self.comm.size > 1:
-            self._request = self.comm.Iallgather(local, self._step_gather)
+            # two reductions (O(log P) each): integer sums are exact in any order, and the
+            # MAX of the bit patterns is the MAX of the non-negative doubles
+            reduced = self._step_reduced
+            self._requests = [
+                self.comm.Iallreduce(local[:18], reduced[:18], op=MPI.SUM),
+                self.comm.Iallreduce(local[18:], reduced[18:], op=MPI.MAX)]
         self._pending = True
 
     def _finish_step(self) -> None:
@@ -329,15 +335,15 @@ class Simulation:
         if not self._pending:
             return
         tick = time.perf_counter()
-        if self._request is not None:
-            self._request.Wait()
-            self._request = None
-            gathered = self._step_gather
+        if self._requests:
+            MPI.Request.Waitall(self._requests)
+            self._requests = []
+            reduced = self._step_reduced
         else:
-            gathered = self._step_buffer[None, :]
+            reduced = self._step_buffer
         self._pending = False
-        self._set_wall_sums(gathered[:, :18].sum(axis=0))
-        moved = float(gathered[:, 18].max().view(np.float64))
+        self._set_wall_sums(reduced[:18].copy())
+        moved = float(reduced[18:].view(np.float64)[0])
         self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
