@@ -26,16 +26,15 @@ def lattice(n: int, seed: int = 1):
 
 
 def tiled(path: str, n: int):
-    from warpdem.packing import read_packing
+    from warpdem.packing import read_packing, tile_packing
 
     x0, r0 = read_packing(path)
-    period = x0.max(axis=0) - x0.min(axis=0) + 2.0 * r0.max()
+    period = x0.max(axis=0) - x0.min(axis=0) + 2.0 * r0.max()  # a file has no walls: its extent
     k = 1
     while k**3 * len(r0) < n:
         k += 1
-    shifts = np.stack(np.meshgrid(*[np.arange(k)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    x = (x0[None, :, :] + shifts[:, None, :] * period).reshape(-1, 3)
-    return x - x.mean(axis=0), np.tile(r0, len(shifts))
+    x, r = tile_packing(x0, r0, period, k)
+    return x - x.mean(axis=0), r
 
 
 def main(sizes: list[int], tile: str | None = None) -> None:

@@ -189,3 +189,31 @@ def test_kill_in_a_cyclic_undrained_test_and_resume_on_three(tmp_path):
     result = launch(3, "-m", "warpdem", "triax", "--resume", str(out))
     assert result.returncode == 0, result.stderr[-2000:]
     assert_same_results(clean, out)
+
+
+def test_a_reordered_import_gives_the_same_results_on_1_and_3_ranks(tmp_path):
+    """Import a packing and the same packing with its lines shuffled: with sample.spatial_order
+    the pids follow a Morton curve of the positions, so both runs, on 1 and on 3 ranks, give
+    bit-identical results."""
+    from restart_helpers import assert_same_results
+
+    from warpdem.packing import write_packing
+
+    rng = np.random.default_rng(5)
+    side = 7
+    grid = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    centres = (grid * 2.3e-4 + rng.uniform(-1e-5, 1e-5, grid.shape)).astype(float)
+    radii = rng.uniform(0.9e-4, 1.1e-4, len(grid))
+    write_packing(tmp_path / "file.txt", centres, radii)
+    order = rng.permutation(len(radii))
+    write_packing(tmp_path / "shuffled.txt", centres[order], radii[order])
+    runs = []
+    for name, ranks in (("file", 1), ("shuffled", 1), ("shuffled", 3)):
+        out = tmp_path / f"{name}{ranks}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", "--output-dir",
+                        str(out), "--set", f"sample.packing_file='{tmp_path / name}.txt'",
+                        "--set", "test.axial_strain=0.01")
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs.append(out)
+    assert_same_results(runs[0], runs[1])
+    assert_same_results(runs[0], runs[2])

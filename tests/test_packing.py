@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from warpdem.config import ConfigError, SampleConfig
-from warpdem.packing import box_for, random_cloud, read_packing, sample_radii, write_packing
+from warpdem.packing import (box_for, morton_order, random_cloud, read_packing, sample_radii,
+                             tile_packing, write_packing)
 
 
 def test_uniform_radii_bounds_and_mean():
@@ -53,3 +54,22 @@ def test_packing_text_round_trip(tmp_path):
     path.write_text("# only a comment\n")
     with pytest.raises(ConfigError, match="no spheres"):
         read_packing(path)
+
+
+def test_morton_order_is_local_and_a_function_of_the_positions():
+    """On an 8 x 8 x 8 lattice the Z-order visits each 2 x 2 x 2 block in 8 consecutive
+    indices; a shuffled input gives the same ordered positions."""
+    grid = np.stack(np.meshgrid(*[np.arange(8.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    ordered = grid[morton_order(grid)]
+    blocks = (ordered // 2).reshape(-1, 8, 3)
+    assert np.all(blocks == blocks[:, :1, :])
+    shuffled = grid[np.random.default_rng(3).permutation(len(grid))]
+    assert np.array_equal(shuffled[morton_order(shuffled)], ordered)
+
+
+def test_tile_packing_shifts_copies_by_the_box():
+    x = np.array([[0.1, 0.2, 0.3]])
+    centres, radii = tile_packing(x, np.array([0.05]), [1.0, 2.0, 3.0], 2)
+    assert len(radii) == 8 and np.all(radii == 0.05)
+    assert {tuple(c) for c in centres} == {(0.1 + i, 0.2 + 2 * j, 0.3 + 3 * k)
+                                           for i in (0, 1) for j in (0, 1) for k in (0, 1)}

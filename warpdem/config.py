@@ -105,8 +105,14 @@ class SampleConfig:
     """Porosity of the loose random cloud (radii shrunk to fit) before expansion [-]."""
     aspect_ratio: float = 1.0
     """Box height over width, z over x and y [-]."""
+    spatial_order: bool = True
+    """Number the spheres (their pids, and so their rows) along a Morton curve of their starting
+    positions, generated or imported, so spheres close in space are close in memory (faster,
+    most at scale: docs/performance.md); false: the generation order or the file's row order."""
 
     def __post_init__(self) -> None:
+        require(isinstance(self.spatial_order, bool), "sample.spatial_order", self.spatial_order,
+                "true or false")
         require(isinstance(self.particles, int) and not isinstance(self.particles, bool)
                 and 2 <= self.particles <= 50_000_000, "sample.particles", self.particles,
                 "an integer in [2, 5e7]")
@@ -471,6 +477,13 @@ def parse_assignment(text: str) -> dict:
     return {parts[0]: {parts[1]: value}}
 
 
+def with_assignments(values: dict, assignments: list[str]) -> dict:
+    """Nested tables ``values`` with ``key=value`` overrides applied (as ``--set`` does)."""
+    for text in assignments:
+        values = _merge(values, parse_assignment(text))
+    return values
+
+
 def build_config(values: dict) -> Config:
     """Config from a nested dict of tables (missing keys take their defaults)."""
     merged = _merge({}, values)
@@ -500,9 +513,7 @@ def load_config(path: str | Path | None = None, preset: str | None = None,
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
             raise ConfigError(f"--config {str(path)!r}: malformed TOML: {error}") from None
         values = _merge(values, data)
-    for text in assignments or []:
-        values = _merge(values, parse_assignment(text))
-    return build_config(values)
+    return build_config(with_assignments(values, assignments or []))
 
 
 def config_to_dict(config: Config) -> dict:

@@ -208,3 +208,32 @@ def write_packing(path: str | Path, centres: np.ndarray, radii: np.ndarray) -> N
         f.write("# x y z r [m], warpdem\n")
         for x, r in zip(centres, radii):
             f.write(" ".join(repr(float(v)) for v in (*x, r)) + "\n")
+
+
+MORTON_BITS = 21
+"""Bits per axis of the Morton code (3 x 21 = 63 bits: one int64)."""
+
+
+def morton_order(centres: np.ndarray) -> np.ndarray:
+    """Indices that sort ``centres`` along a Morton (Z-order) curve of the bounding box: spheres
+    close in space get close indices, so rows in pid order are close in memory. Ties (equal
+    codes) keep their input order (a stable sort), so the order is a function of the
+    positions alone."""
+    low = centres.min(axis=0)
+    span = np.maximum(centres.max(axis=0) - low, np.finfo(np.float64).tiny)
+    cells = np.minimum(((centres - low) / span * (1 << MORTON_BITS)).astype(np.int64),
+                       (1 << MORTON_BITS) - 1)
+    code = np.zeros(len(centres), dtype=np.int64)
+    for bit in range(MORTON_BITS):
+        for axis in range(3):
+            code |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
+    return np.argsort(code, kind="stable")
+
+
+def tile_packing(centres: np.ndarray, radii: np.ndarray, lengths, copies: int):
+    """``copies`` x ``copies`` x ``copies`` copies of a packing, shifted by the box edge
+    ``lengths`` [m] along each axis (a dense sample's wall box: the copies meet where its
+    walls were); centres [m] shape (copies^3 N, 3), radii [m] shape (copies^3 N,)."""
+    shifts = np.stack(np.meshgrid(*[np.arange(copies)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (centres[None, :, :] + shifts[:, None, :] * np.asarray(lengths)).reshape(-1, 3)
+    return x, np.tile(radii, len(shifts))

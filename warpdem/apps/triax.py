@@ -32,7 +32,8 @@ from warpdem.apps.expansion import ExpansionControl
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
 from warpdem.diagnostics import diagnostics, escaped, measure_contacts
-from warpdem.packing import box_for, fitted_box, random_cloud, read_packing, sample_radii
+from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, read_packing,
+                             sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
 from warpdem.protocol import STRESS_CONDITIONS, planned_strain, stages_for
@@ -133,12 +134,17 @@ class Triaxial:
 
     # ---- set-up ---------------------------------------------------------------------------
 
-    def generate(self) -> None:
-        """Phase 0: the particle set and the box; builds the Simulation."""
+    def generate(self, packing: tuple | None = None) -> None:
+        """Phase 0: the particle set and the box; builds the Simulation. ``packing``: (centres,
+        radii) [m] to use instead of the configured sample (as an import)."""
         c = self.config
         rng = np.random.default_rng(c.sample.seed)
         sigma = c.test.confining_pressure
-        if c.sample.packing_file:
+        if packing is not None:
+            centres, radii = packing
+            lower, upper = fitted_box(centres, radii)
+            self.imported = True
+        elif c.sample.packing_file:
             centres, radii = read_packing(c.sample.packing_file)
             lower, upper = fitted_box(centres, radii)
             self.imported = True
@@ -149,6 +155,9 @@ class Triaxial:
             radii = nominal * shrink
             centres = random_cloud(radii, lower, upper, rng)
             self.imported = False
+        if c.sample.spatial_order:
+            order = morton_order(centres)
+            centres, radii = centres[order], radii[order]
         area = float((upper - lower)[0] * (upper - lower)[1])
         servo = WallServo(lower, upper, c.servo.stress_damping, c.servo.memory,
                           c.servo.max_velocity)
