@@ -101,6 +101,25 @@ def test_bench_profile_and_bad_packing(tmp_path):
     assert "--packing" in missing.stderr and "file not found" in missing.stderr
 
 
+@pytest.mark.parametrize("args, message", [
+    (["--tile", "0"], "--tile 0: must be an integer in [1, 20]"),
+    (["--tile", "21"], "--tile 21: must be an integer in [1, 20]"),
+    (["--tile", "two"], "argument --tile: invalid int value: 'two'"),
+    (["--set", "sample.spatial_order=3"], "sample.spatial_order = 3: must be of type bool"),
+])
+def test_bench_bad_tile_and_settings_exit_2(args, message):
+    result = run_cli("bench", "--particles", "200", "--steps", "5", *args)
+    assert result.returncode == 2 and message in result.stderr
+
+
+def test_bench_tile_copies_the_prepared_sample():
+    """--tile 2: eight copies of the 200-sphere sample are timed."""
+    result = run_cli("bench", "--particles", "200", "--steps", "5", "--tile", "2")
+    assert result.returncode == 0, result.stderr
+    record = json.loads(result.stdout.strip().splitlines()[-1])
+    assert record["particles"] == 1600 and record["tile"] == 2
+
+
 HERTZ_QUICK = ["--set", "material.contact_law=\"hertz_mindlin\"", "--set",
                "prepare.expand_stress=0.0", "--set", "prepare.max_multiplier=1.001", "--set",
                "prepare.final_max_multiplier=1.0002"]

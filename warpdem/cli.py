@@ -79,6 +79,11 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=1)
     bench.add_argument("--pair-sum", default="auto", choices=PAIR_SUM_MODES,
                        help="how pair forces are summed (run.pair_sum)")
+    bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override one of the bench's settings, e.g. "
+                            "material.contact_law=hertz_mindlin or sample.spatial_order=false")
+    bench.add_argument("--tile", type=int, default=1, metavar="K",
+                       help="time K x K x K copies of the prepared sample (scale)")
     bench.add_argument("--profile", action="store_true",
                        help="also print the per-stage breakdown as a table on stderr")
     bench.add_argument("--verbose", action="store_true")
@@ -374,6 +379,8 @@ def _bench(args, comm) -> int:
     if args.particles < 2 or args.steps < 1:
         raise ConfigError(f"bench: --particles {args.particles} --steps {args.steps}: need "
                           f">= 2 particles and >= 1 step")
+    if not 1 <= args.tile <= 20:
+        raise ConfigError(f"bench: --tile {args.tile}: must be an integer in [1, 20]")
     if args.packing:
         from warpdem.packing import read_packing
 
@@ -381,11 +388,14 @@ def _bench(args, comm) -> int:
             read_packing(args.packing)
         except ConfigError as error:
             raise ConfigError(str(error).replace("sample.packing_file", "--packing")) from None
+    from warpdem.apps.bench import bench_config, run_bench
+
+    bench_config(args.particles, args.packing, args.device, args.seed, args.pair_sum,
+                 args.set)  # the settings are checked before anything runs
     _init_warp(args.device, args.verbose)
-    from warpdem.apps.bench import run_bench
 
     result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed,
-                       args.pair_sum)
+                       args.pair_sum, args.tile, args.set)
     if comm.rank == 0:
         print(json.dumps(result))
         if args.profile:

@@ -2,8 +2,9 @@
 
 The sample is prepared with the triaxial phases (Chende sand parameters, uniform radii of mean
 0.09 mm, radius expansion and servo consolidation to 100 kPa with loose criteria), or loaded from
-a packing file and consolidated; then ``steps`` steps of triaxial compression are timed. Only
-those steps count; preparation and kernel compilation are excluded.
+a packing file and consolidated, and with ``--tile K`` copied K x K x K times; then ``steps`` steps
+of triaxial compression are timed. Only those steps count; preparation and kernel compilation
+are excluded.
 """
 
 import time
@@ -11,31 +12,51 @@ import time
 import numpy as np
 from mpi4py import MPI
 
-from warpdem.config import build_config
+from warpdem.config import build_config, with_assignments
 from warpdem.types import DTYPE_NAME
 
 
 def bench_config(particles: int, packing: str | None, device: str, seed: int,
-                 pair_sum: str = "auto"):
-    return build_config({
+                 pair_sum: str = "auto", assignments: list[str] | None = None):
+    """The bench's settings, then ``assignments`` (``--set key=value``)."""
+    return build_config(with_assignments({
         "sample": {"particles": particles, "seed": seed, "packing_file": packing or ""},
         "servo": {"stress_tolerance": 0.05, "unbalanced_limit": 0.05},
         "run": {"device": device, "progress_interval": 10**9, "pair_sum": pair_sum},
         "output": {"plots": False},
         "test": {"strain_rate": 7.3},
-    })
+    }, assignments or []))
+
+
+MAX_TILED_PARTICLES = 20_000_000
+"""Largest tiled sample (about 1.1 kB of arrays per particle: docs/performance.md)."""
 
 
 def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, device: str,
-              seed: int = 1, pair_sum: str = "auto") -> dict:
-    """Prepare a sample and time ``steps`` shear steps; returns the JSON record."""
+              seed: int = 1, pair_sum: str = "auto", tile: int = 1,
+              assignments: list[str] | None = None) -> dict:
+    """Prepare a sample and time ``steps`` shear steps; returns the JSON record. ``tile`` > 1:
+    the prepared sample is copied tile x tile x tile times (shifted by its wall box) and the
+    copies, in new walls, are timed without further preparation."""
     from warpdem.apps.triax import Triaxial
+    from warpdem.config import ConfigError
     from warpdem.diagnostics import diagnostics
+    from warpdem.packing import tile_packing
 
-    config = bench_config(particles, packing, device, seed, pair_sum)
+    config = bench_config(particles, packing, device, seed, pair_sum, assignments)
     test = Triaxial(config, comm)
     tick = time.perf_counter()
     test.prepare()
+    if tile > 1:
+        count = tile**3 * test.sim.global_count()
+        if count > MAX_TILED_PARTICLES:
+            raise ConfigError(f"bench: --tile {tile}: {count} particles, more than "
+                              f"{MAX_TILED_PARTICLES}")
+        spheres = test.sim.gather(["position", "radius"])
+        lengths = test.sim.walls.lengths.copy()
+        test = Triaxial(config, comm)
+        test.generate(packing=tile_packing(spheres["position"], spheres["radius"], lengths,
+                                           tile))
     prepare_time = time.perf_counter() - tick
     sim = test.sim
     sim.walls.set_stress((0, 1), config.test.confining_pressure)
@@ -59,7 +80,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     memory = comm.allreduce(sim.memory_bytes(), op=MPI.SUM)
     force_seconds = comm.allgather(round(sim.timers["forces"], 4))
     return {
-        "particles": n, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
+        "particles": n, "tile": tile, "ranks": comm.size, "steps": steps, "dtype": DTYPE_NAME,
         "pair_sum": "gather" if sim.pair_gather else "scatter",
         "device": device,
         "particle_steps_per_second": n * steps / elapsed,
