@@ -126,7 +126,9 @@ class Simulation:
         self.needs_rebuild = True
         self._launches: tuple | None = None
         self.timers = {"neighbor": 0.0, "halo": 0.0, "forces": 0.0, "integrate": 0.0,
-                       "walls": 0.0}
+                       "walls": 0.0, "wait": 0.0}
+        """Seconds per stage of the step; "wait" is the time spent completing the step's
+        collective (waiting for the other ranks), "walls" the rest of its completion."""
 
     @classmethod
     def for_config(cls, config, comm: MPI.Comm, servo: WallServo, radius_mean: float,
@@ -335,8 +337,10 @@ class Simulation:
         if not self._pending:
             return
         tick = time.perf_counter()
+        waited = 0.0
         if self._requests:
             MPI.Request.Waitall(self._requests)
+            waited = time.perf_counter() - tick
             self._requests = []
             reduced = self._step_reduced
         else:
@@ -351,7 +355,8 @@ class Simulation:
             raise UnstableError(f"non-finite position or velocity at step {self.step_count}")
         if moved + self.radius_growth > 0.5 * self.skin:
             self.needs_rebuild = True
-        self.timers["walls"] += time.perf_counter() - tick
+        self.timers["wait"] += waited
+        self.timers["walls"] += time.perf_counter() - tick - waited
 
     def _step(self) -> None:
         timers = self.timers
