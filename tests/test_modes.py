@@ -152,3 +152,14 @@ def test_the_documented_stage_examples_are_valid(tmp_path):
         path = tmp_path / f"example{k}.toml"
         path.write_text(block.split("```")[0])
         assert load_config(path).test.mode == "stages"
+
+
+def test_a_stage_that_never_ends_stops_at_the_strain_limit(runner, tmp_path, caplog):
+    """A deviator goal the sample cannot reach: the shear ends at test.axial_strain with a
+    warning and stages_completed = 0, and the summary is still written."""
+    summary, rows, _ = run_mode(runner, tmp_path, "test.mode=stages", "test.axial_strain=0.01",
+                                'test.stages=["x=stress:1e5 y=stress:1e5 z=rate:100.0 '
+                                'until=deviator_stress:1e9", "z=rate:-100.0 until=steps:10"]')
+    assert summary["stages_completed"] == 0 and summary["stages"] == 2
+    assert abs(rows["axial_strain"][-1]) >= 0.01
+    assert "reached test.axial_strain = 0.01 in stage 1 of 2" in caplog.text
