@@ -167,6 +167,10 @@ class PrepareConfig:
     slow_stress_fraction of the goal (scaled by (goal - p) / goal) [-]."""
     slow_stress_fraction: float = 0.5
     """Share of the expansion goal stress at and above which growth is slow [-]."""
+    growth_stiffness_cap: float = 0.0
+    """Cap on one growth update as a fraction of the growth that would cancel the stress error,
+    (goal - p) / K_p, with K_p = dp / d ln R estimated from the walls' contact stiffness
+    (warpdem/apps/expansion.py); for stiff contacts; 0 = off [-]."""
     growth_interval: int = 10
     """Steps between radius growth updates (YADE radiusControlInterval) [-]."""
     check_interval: int = 100
@@ -191,6 +195,8 @@ class PrepareConfig:
                 "in (1, prepare.max_multiplier]")
         require(_finite(self.slow_stress_fraction) and 0 < self.slow_stress_fraction <= 1,
                 "prepare.slow_stress_fraction", self.slow_stress_fraction, "in (0, 1]")
+        require(_finite(self.growth_stiffness_cap) and 0 <= self.growth_stiffness_cap <= 1,
+                "prepare.growth_stiffness_cap", self.growth_stiffness_cap, "in [0, 1] (0 = off)")
         require(isinstance(self.growth_interval, int) and 1 <= self.growth_interval,
                 "prepare.growth_interval", self.growth_interval, "an integer >= 1")
         require(isinstance(self.check_interval, int) and self.check_interval >= 1,

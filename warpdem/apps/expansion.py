@@ -29,6 +29,14 @@ reason).
 
 With a porosity goal the radii grow by the fast multiplier while the porosity is above the
 goal and stop growing once it is reached; the phase ends when the sample has settled.
+
+Optional stiffness cap (``growth_cap`` = prepare.growth_stiffness_cap > 0, for stiff contacts,
+docs/triaxial.md): an update's growth m - 1 is limited in size to
+growth_cap |sigma_goal - p| / K_p, a fraction of the growth that would cancel the stress error,
+with K_p = dp / d ln R of the packing estimated at the walls, the mean over the six walls of
+K_w R_mean / A (K_w the exact sum of the normal stiffnesses of the wall's contacts, A its
+area): the wall servo's rule (delta = error / stiffness) applied to the radii. Without wall
+contacts (K_p = 0) there is no cap, so the loose cloud grows at its rate.
 """
 
 from dataclasses import dataclass
@@ -51,14 +59,21 @@ class ExpansionControl:
     fast: float
     slow: float
     slow_fraction: float
+    growth_cap: float = 0.0
+    """Fraction of (goal - p) / K_p an update may grow by; 0 = no cap [-]."""
 
-    def multiplier(self, mean_stress: float, porosity: float) -> float:
-        """Radius factor of the next update from the last step's mean wall stress [Pa] and
-        the last recorded porosity [-]."""
+    def multiplier(self, mean_stress: float, porosity: float, stiffness: float = 0.0) -> float:
+        """Radius factor of the next update from the last step's mean wall stress [Pa], the
+        last recorded porosity [-] and the packing's K_p [Pa] (used by the cap only)."""
         if self.goal_stress == 0.0:
             return self.fast if porosity > self.goal_porosity else 1.0
         rate = self.fast if mean_stress < self.slow_fraction * self.goal_stress else self.slow
-        return 1.0 + (self.goal_stress - mean_stress) / self.goal_stress * (rate - 1.0)
+        error = self.goal_stress - mean_stress
+        growth = error / self.goal_stress * (rate - 1.0)
+        if self.growth_cap > 0.0 and stiffness > 0.0:
+            limit = self.growth_cap * abs(error) / stiffness
+            growth = max(-limit, min(limit, growth))
+        return 1.0 + growth
 
     def reached(self, mean_stress: float, porosity: float, tolerance: float) -> bool:
         """Whether the goal is met (the caller checks the unbalanced force)."""

@@ -267,7 +267,14 @@ class Triaxial:
         return ExpansionControl(goal_stress=goal,
                                 goal_porosity=0.0 if by_stress else p.expand_porosity,
                                 fast=p.max_multiplier, slow=p.final_max_multiplier,
-                                slow_fraction=p.slow_stress_fraction)
+                                slow_fraction=p.slow_stress_fraction,
+                                growth_cap=p.growth_stiffness_cap)
+
+    def packing_stiffness(self, radius_mean: float) -> float:
+        """K_p = dp / d ln R estimated at the walls [Pa]: the mean over the six walls of
+        K_w R_mean / A (exact wall stiffness sums, so the same on every rank)."""
+        areas = np.repeat(self.sim.walls.areas(), 2)
+        return float(np.mean(self.sim.wall_stiffness * radius_mean / areas))
 
     def expand(self, resume: bool = False) -> None:
         """Phase 1: radius expansion with fixed walls."""
@@ -277,7 +284,7 @@ class Triaxial:
         if not resume:
             self.phase = EXPAND
             sim.walls.fix()
-            self.loop = {"start": sim.step_count, "porosity": 1.0}
+            self.loop = {"start": sim.step_count, "porosity": 1.0, "radius_mean": 0.0}
         loop = self.loop
         check = c.prepare.check_interval
         growth = c.prepare.growth_interval
@@ -285,13 +292,16 @@ class Triaxial:
             self._phase_budget("expand")
             for _ in range(check):
                 if (sim.step_count - loop["start"]) % growth == 0:
+                    stiffness = (self.packing_stiffness(loop["radius_mean"])
+                                 if control.growth_cap > 0.0 else 0.0)
                     factor = control.multiplier(float(np.mean(self.stresses())),
-                                                loop["porosity"])
+                                                loop["porosity"], stiffness)
                     if factor != 1.0:
                         sim.scale_radii(factor)
                 sim.step()
             d = self.record()
             loop["porosity"] = d["porosity"]
+            loop["radius_mean"] = d["radius_mean"]
             sigma = float(np.mean(self.stresses()))
             if (sim.step_count - loop["start"]) % c.run.progress_interval < check:
                 self._progress("expand", f"n {d['porosity']:.4f} unb {d['unbalanced_force']:.3g}")
