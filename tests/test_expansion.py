@@ -26,6 +26,20 @@ def test_growth_rate_follows_the_current_stress_and_never_latches():
     assert RULE.multiplier(20e3, 1.0) == pytest.approx(1.0 - 0.000025)
 
 
+def test_stiffness_cap_limits_an_update_to_a_fraction_of_the_cancelling_growth():
+    """With K_p = dp / d ln R the growth that cancels the error is (goal - p) / K_p; the cap
+    keeps |m - 1| <= cap |goal - p| / K_p, on both sides of the goal; no wall contacts
+    (K_p = 0) or a weaker rule leave the rule as it is."""
+    capped = ExpansionControl(goal_stress=10e3, goal_porosity=0.0, fast=1.003, slow=1.000025,
+                              slow_fraction=0.5, growth_cap=0.5)
+    k_p = 1e8  # Pa
+    assert capped.multiplier(2e3, 1.0, k_p) == pytest.approx(1.0 + 0.5 * 8e3 / k_p, rel=1e-12)
+    assert capped.multiplier(60e3, 1.0, k_p) == pytest.approx(1.0 - 0.000025 * 5.0)
+    assert capped.multiplier(60e3, 1.0, 1e11) == pytest.approx(1.0 - 0.5 * 50e3 / 1e11)
+    assert capped.multiplier(2e3, 1.0, 0.0) == RULE.multiplier(2e3, 1.0)
+    assert RULE.multiplier(2e3, 1.0, k_p) == RULE.multiplier(2e3, 1.0)
+
+
 def test_porosity_goal_grows_until_reached():
     """With a porosity goal: fast growth while the porosity is above it, none after."""
     rule = ExpansionControl(goal_stress=0.0, goal_porosity=0.4, fast=1.002, slow=1.0001,
