@@ -23,8 +23,9 @@ STAGES_SECTION = """## Loading protocols: `test.stages`
 With `test.mode = "stages"` the shear is the list `test.stages`, one line per stage: `x=`, `y=`,
 `z=` give the axis controls (`stress:P`, `rate:R`, `fixed`, `volume`, `mean_stress:P`,
 `b_value:B`; an axis left out keeps the stage before's control) and `until=` the end
-(`axial_strain:E`, `axial_stress:S`, `deviator_stress:Q`, `steps:N`). The grammar, the rules
-and the named modes built from it: docs/protocols.md. Two examples:
+(`axial_strain:E`, `axial_stress:S`, `deviator_stress:Q`, `steps:N`); a line `repeat=KxN`
+repeats the last K stages N more times. The grammar, the rules and the named modes built from
+it: docs/protocols.md. Two examples:
 
 An unload-reload loop inside a drained compression:
 

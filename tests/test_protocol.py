@@ -40,6 +40,20 @@ def test_stage_lines_keep_the_controls_they_leave_out():
     assert stages[2].axes[2].value == -7.3
 
 
+def test_repeat_lines_make_cycles():
+    """repeat=2x3 adds the two stages before it three more times: 1 + 2 x 4 stages."""
+    stages = parse_stages(["x=stress:1e5 y=stress:1e5 z=rate:7.3 until=axial_strain:0.005",
+                           "z=rate:-7.3 until=axial_strain:-0.005",
+                           "z=rate:7.3 until=axial_strain:0.005", "repeat=2x3"])
+    assert len(stages) == 1 + 2 * 4
+    assert [s.value for s in stages[1:]] == [-0.005, 0.005] * 4
+    for bad, message in (("repeat=3x2", "only 2 come before it"), ("repeat=2", "repeat=KxN"),
+                         ("repeat=0x4", "repeat=KxN"), ("repeat=1x200000", "more than")):
+        with pytest.raises(ConfigError, match=message):
+            parse_stages(["x=stress:1e5 y=stress:1e5 z=rate:7.3 until=axial_strain:0.005",
+                          "z=rate:-7.3 until=axial_strain:-0.005", bad])
+
+
 @pytest.mark.parametrize("lines, message", [
     (["x=stress:1e5 y=stress:1e5 until=steps:10"], "must control every axis (missing z)"),
     (["x=stress:1e5 y=stress:1e5 z=rate:1"], "needs until=KIND:VALUE"),

@@ -18,6 +18,7 @@ End conditions (``until``), read every check (warpdem/apps/triax.py):
 - ``axial_strain:E`` the axial true strain since the start of shearing, ln(L_z0 / L_z) [-];
 - ``axial_stress:S`` s_zz [Pa];  ``deviator_stress:Q`` q = s_zz - (s_xx + s_yy) / 2 [Pa];
 - ``steps:N``        N steps since the start of the stage.
+A line ``repeat=KxN`` repeats the last K stages N more times (a user's cycles).
 The first three need z at a rate: the stage ends when the value is crossed in the direction
 of that rate (at or above it for a positive rate, at or below for a negative one).
 
@@ -151,13 +152,36 @@ def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
     return stage
 
 
+MAX_STAGES = 100_000
+"""Most stages a protocol may expand to (repeats included)."""
+
+
+def _repeat(text: str, stages: list[Stage], where: str) -> list[Stage]:
+    """The copies a ``repeat=KxN`` line adds: the last K stages, N more times."""
+    count, x, times = text.partition("=")[2].partition("x")
+    if not (x and count.isdigit() and times.isdigit() and int(count) >= 1 and int(times) >= 1):
+        raise ConfigError(f"{where}: {text!r} must be repeat=KxN (the last K stages N more "
+                          f"times, K and N whole numbers >= 1)")
+    if int(count) > len(stages):
+        raise ConfigError(f"{where}: {text!r} repeats {count} stages, only {len(stages)} "
+                          f"come before it")
+    if len(stages) + int(count) * int(times) > MAX_STAGES:
+        raise ConfigError(f"{where}: {text!r} makes more than {MAX_STAGES} stages")
+    return stages[-int(count):] * int(times)
+
+
 def parse_stages(lines: list[str]) -> list[Stage]:
-    """Stages from their lines (test.stages), each checked."""
+    """Stages from their lines (test.stages), each checked; a line ``repeat=KxN`` adds the
+    last K stages N more times (cycles in a user's protocol)."""
     stages: list[Stage] = []
     for k, text in enumerate(lines):
+        where = f"test.stages[{k}]"
         if not isinstance(text, str):
-            raise ConfigError(f"test.stages[{k}] = {text!r}: must be a string")
-        stages.append(parse_stage(text, stages[-1] if stages else None, f"test.stages[{k}]"))
+            raise ConfigError(f"{where} = {text!r}: must be a string")
+        if text.strip().startswith("repeat="):
+            stages.extend(_repeat(text.strip(), stages, where))
+        else:
+            stages.append(parse_stage(text, stages[-1] if stages else None, where))
     return stages
 
 
