@@ -163,3 +163,13 @@ def test_a_stage_that_never_ends_stops_at_the_strain_limit(runner, tmp_path, cap
     assert summary["stages_completed"] == 0 and summary["stages"] == 2
     assert abs(rows["axial_strain"][-1]) >= 0.01
     assert "reached test.axial_strain = 0.01 in stage 1 of 2" in caplog.text
+
+
+def test_a_protocol_without_a_rate_axis_runs_on_step_counts(runner, tmp_path):
+    """An anisotropic stress hold (no axis at a rate: rows every output.record_interval
+    steps) ends on its step count."""
+    summary, rows, _ = run_mode(runner, tmp_path, "test.mode=stages",
+                                'test.stages=["x=stress:1e5 y=stress:1e5 z=stress:1.5e5 '
+                                'until=steps:2000"]')
+    assert summary["stages_completed"] == 1
+    assert rows["stress_zz"][-1] == pytest.approx(1.5e5, rel=0.05)

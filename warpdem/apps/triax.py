@@ -384,8 +384,8 @@ class Triaxial:
         strain = c.output.strain_interval
         if c.test.mode == "cyclic" and c.test.cyclic_control == "strain":
             strain = min(strain, c.test.cyclic_amplitude / 50.0)
-        rate = max(abs(rule.value) for stage in self.stages for rule in stage.axes
-                   if rule.kind == "rate")
+        rate = max((abs(rule.value) for stage in self.stages for rule in stage.axes
+                    if rule.kind == "rate"), default=c.test.strain_rate)
         interval = max(1, min(c.output.record_interval, int(strain / (rate * self.sim.dt))))
         check = interval
         if any(stage.until in STRESS_CONDITIONS for stage in self.stages):
