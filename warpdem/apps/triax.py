@@ -140,12 +140,10 @@ class Triaxial:
         c = self.config
         rng = np.random.default_rng(c.sample.seed)
         sigma = c.test.confining_pressure
+        if packing is None and c.sample.packing_file:
+            packing = read_packing(c.sample.packing_file)
         if packing is not None:
             centres, radii = packing
-            lower, upper = fitted_box(centres, radii)
-            self.imported = True
-        elif c.sample.packing_file:
-            centres, radii = read_packing(c.sample.packing_file)
             lower, upper = fitted_box(centres, radii)
             self.imported = True
         else:
@@ -185,12 +183,15 @@ class Triaxial:
         """Wall stresses of the last step [Pa], shape (6,)."""
         return self.sim.walls.stresses(self.sim.wall_force)
 
+    def axis_stresses(self) -> np.ndarray:
+        """sigma_xx, sigma_yy, sigma_zz of the last step [Pa] (each the mean of two walls)."""
+        return self.sim.walls.axis_stresses(self.sim.wall_force)
+
     def record(self) -> dict:
         """Append one row to the series (collective)."""
         sim = self.sim
         d = diagnostics(sim)
-        s = self.stresses()
-        sxx, syy, szz = 0.5 * (s[0::2] + s[1::2])
+        sxx, syy, szz = self.axis_stresses()
         volume = float(np.prod(sim.walls.lengths))
         porosity = 1.0 - d["solid_volume"] / volume
         self.recorder.add(
@@ -219,13 +220,12 @@ class Triaxial:
             raise UnstableError(f"{lost} particles left the walls at {where}")
 
     def _progress(self, label: str, extra: str = "") -> None:
-        s = self.stresses()
         sim = self.sim
         now = time.perf_counter()
         rate = (sim.step_count - self._last_step) / max(now - self._last_time, 1e-9)
         self._last_step, self._last_time = sim.step_count, now
         text = "%-11s step %8d  sxx %8.1f syy %8.1f szz %8.1f kPa  %6.0f steps/s %s" % (
-            label, sim.step_count, *(0.5e-3 * (s[0::2] + s[1::2])), rate, extra)
+            label, sim.step_count, *(1e-3 * self.axis_stresses()), rate, extra)
         if self.comm.rank == 0 and sys.stderr.isatty():
             # a live, self-overwriting line on a terminal; plain log lines otherwise
             sys.stderr.write("\r" + text[:150].ljust(150))
@@ -415,10 +415,9 @@ class Triaxial:
         stage = self.stages[self.loop["stage"]]
         if stage.until == "steps":
             return self.sim.step_count - self.loop["stage_start"] >= stage.value
-        s = self.stresses()
-        szz = 0.5 * (s[4] + s[5])
+        sxx, syy, szz = self.axis_stresses()
         values = {"axial_strain": strain, "axial_stress": szz,
-                  "deviator_stress": szz - 0.25 * (s[0] + s[1] + s[2] + s[3])}
+                  "deviator_stress": szz - 0.5 * (sxx + syy)}  # as recorded
         return (values[stage.until] - stage.value) * stage.direction >= 0.0
 
     def shear(self, resume: bool = False) -> None:

@@ -16,7 +16,7 @@ Coupled axes (warpdem/protocol.py), computed from this step's wall stresses s (e
     B_VALUE      goal = goal_3 + b (s_1 - goal_3), s_1 of the STRAIN_RATE axis, goal_3 the goal
                  of the STRESS axis
 and then servo-controlled as STRESS axes; VOLUME axes scale their lengths by one factor after
-the other axes moved, so that the box volume stays the one set by ``keep_volume``.
+the other axes moved, so that the box volume stays the one ``set_coupled`` recorded.
 
 Strain-rate walls start from rest; each step their rate approaches the target by
     rate += (target - rate) / ramp_steps
@@ -100,6 +100,11 @@ class WallServo:
         """Normal stress on each wall [Pa], shape (6,): force / current face area."""
         return wall_force / np.repeat(self.areas(), 2)
 
+    def axis_stresses(self, wall_force: np.ndarray) -> np.ndarray:
+        """Stress of each axis [Pa], shape (3,): the mean of its two walls' stresses."""
+        s = self.stresses(wall_force)
+        return 0.5 * (s[0::2] + s[1::2])
+
     def set_stress(self, axes, goal: float) -> None:
         """Servo-control the walls of ``axes`` to ``goal`` [Pa]."""
         for axis in axes:
@@ -153,8 +158,7 @@ class WallServo:
         step_limit = self.max_velocity * dt
         inward = np.zeros(6)
         if AxisControl.MEAN_STRESS in self.control or AxisControl.B_VALUE in self.control:
-            wall_stress = self.stresses(wall_force)
-            self.coupled_goals(0.5 * (wall_stress[0::2] + wall_stress[1::2]))
+            self.coupled_goals(self.axis_stresses(wall_force))
         for axis in range(3):
             mode = self.control[axis]
             if mode == AxisControl.STRAIN_RATE:
