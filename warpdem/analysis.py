@@ -93,14 +93,15 @@ def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
     """Summary values of the shear rows of ``series`` for the test settings ``test`` (a
     TestConfig): the triaxial values below and those of the mode (docs/results.md)."""
     c = shear_curves(series)
-    values = triaxial_values(c, shear_sign(test), elastic_strain, window_strain,
+    sign = shear_sign(test)
+    values = triaxial_values(c, sign, elastic_strain, window_strain,
                              principal=test.mode == "true_triaxial")
     first = c["stage"] == 0
     if not first.all():
         # the elastic fits (and a cyclic test's E50) belong to the first loading: a later
         # stage can come back into the fit range (a reversal, a cycle)
-        initial = triaxial_values({k: v[first] for k, v in c.items()}, shear_sign(test),
-                                  elastic_strain, window_strain)
+        initial = triaxial_values({k: v[first] for k, v in c.items()}, sign, elastic_strain,
+                                  window_strain)
         keys = ["young_modulus", "poisson_ratio"] + (["young_modulus_50"]
                                                      if test.mode == "cyclic" else [])
         values |= {k: initial[k] for k in keys}

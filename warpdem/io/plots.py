@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpdem.analysis import cyclic_values, pore_pressure
+from warpdem.analysis import pore_pressure
 
 
 def _pyplot():
@@ -69,7 +69,7 @@ def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path
         ax.set_ylabel("deviator stress q [kPa]")
         ax.set_title(f"hysteresis loops: {title}")
         written.append(_save(fig, directory / "loops.png"))
-        rows = [r for r in cyclic_values(curves, test)["cycles"] if r["complete"]]
+        rows = [r for r in summary.get("cycles", []) if r["complete"]]
         if rows:
             k = [r["cycle"] for r in rows]
             fig, (a, b, c) = plt.subplots(3, 1, figsize=(6, 8), sharex=True)
