@@ -217,3 +217,44 @@ def test_a_reordered_import_gives_the_same_results_on_1_and_3_ranks(tmp_path):
         runs.append(out)
     assert_same_results(runs[0], runs[1])
     assert_same_results(runs[0], runs[2])
+
+
+PERIODIC = ["--set", "sample.boundary='periodic'"]
+
+
+def test_a_periodic_cell_is_bit_identical_on_1_to_4_ranks(tmp_path):
+    """The periodic tiny test (images, affine remap, cell stress servo) gives identical
+    results.h5 on 1, 2, 3 and 4 ranks, and on 2 ranks with the gather form of the pair sum."""
+    from restart_helpers import assert_same_results
+
+    runs = {}
+    for key, ranks, pair_sum in ((1, 1, "auto"), (2, 2, "auto"), (3, 3, "auto"), (4, 4, "auto"),
+                                 ("gather", 2, "gather")):
+        out = tmp_path / f"p{key}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny", *PERIODIC,
+                        "--output-dir", str(out), "--set", "test.axial_strain=0.03", "--set",
+                        f"run.pair_sum={pair_sum}")
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs[key] = out
+    series, _, _ = read_results(runs[1] / "results.h5")
+    assert len(series["step"]) > 100
+    for key in (2, 3, 4, "gather"):
+        assert_same_results(runs[1], runs[key])
+
+
+def test_kill_in_a_periodic_cell_and_resume_on_three(tmp_path):
+    """SIGKILL a 2-rank periodic run, resume on 3 ranks: the cell, its deformation rate and
+    its sums come back with the checkpoint; results equal a clean run."""
+    from restart_helpers import TINY, assert_same_results, run_killed
+
+    tiny = TINY + PERIODIC
+    clean = tmp_path / "clean"
+    result = launch(2, "-m", "warpdem", "triax", *tiny, "--output-dir", str(clean))
+    assert result.returncode == 0, result.stderr[-2000:]
+    out = tmp_path / "killed"
+    command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *tiny,
+               "--output-dir", str(out)]
+    assert run_killed(command, out, 11), "finished before the kill"
+    result = launch(3, "-m", "warpdem", "triax", "--resume", str(out))
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert_same_results(clean, out)

@@ -105,6 +105,10 @@ class SampleConfig:
     """Porosity of the loose random cloud (radii shrunk to fit) before expansion [-]."""
     aspect_ratio: float = 1.0
     """Box height over width, z over x and y [-]."""
+    boundary: str = "walls"
+    """'walls': six frictionless servo-controlled walls (the paper's apparatus); 'periodic': a
+    periodic cell whose lengths the same servo drives from the cell's contact stress, so no
+    sphere sits at a wall (docs/periodic.md)."""
     spatial_order: bool = True
     """Number the spheres (their pids, and so their rows) along a Morton curve of their starting
     positions, generated or imported, so spheres close in space are close in memory (faster,
@@ -113,6 +117,11 @@ class SampleConfig:
     def __post_init__(self) -> None:
         require(isinstance(self.spatial_order, bool), "sample.spatial_order", self.spatial_order,
                 "true or false")
+        require(self.boundary in ("walls", "periodic"), "sample.boundary", self.boundary,
+                "'walls' or 'periodic'")
+        require(not (self.boundary == "periodic" and self.packing_file), "sample.packing_file",
+                self.packing_file, "empty with sample.boundary = 'periodic' (an imported "
+                "packing gets a box fitted to walls; a periodic cell generates its cloud)")
         require(isinstance(self.particles, int) and not isinstance(self.particles, bool)
                 and 2 <= self.particles <= 50_000_000, "sample.particles", self.particles,
                 "an integer in [2, 5e7]")
@@ -167,10 +176,11 @@ class PrepareConfig:
     slow_stress_fraction of the goal (scaled by (goal - p) / goal) [-]."""
     slow_stress_fraction: float = 0.5
     """Share of the expansion goal stress at and above which growth is slow [-]."""
-    growth_stiffness_cap: float = 0.0
+    growth_stiffness_cap: float = -1.0
     """Cap on one growth update as a fraction of the growth that would cancel the stress error,
-    (goal - p) / K_p, with K_p = dp / d ln R estimated from the walls' contact stiffness
-    (warpdem/apps/expansion.py); for stiff contacts; 0 = off [-]."""
+    (goal - p) / K_p, with K_p = dp / d ln R estimated from the contact stiffness at the walls
+    or, in a periodic cell, of the whole cell (warpdem/apps/expansion.py); for stiff contacts
+    and periodic cells; 0 = off; -1 = automatic: off with walls, 0.5 in a periodic cell [-]."""
     growth_interval: int = 10
     """Steps between radius growth updates (YADE radiusControlInterval) [-]."""
     check_interval: int = 100
@@ -195,8 +205,10 @@ class PrepareConfig:
                 "in (1, prepare.max_multiplier]")
         require(_finite(self.slow_stress_fraction) and 0 < self.slow_stress_fraction <= 1,
                 "prepare.slow_stress_fraction", self.slow_stress_fraction, "in (0, 1]")
-        require(_finite(self.growth_stiffness_cap) and 0 <= self.growth_stiffness_cap <= 1,
-                "prepare.growth_stiffness_cap", self.growth_stiffness_cap, "in [0, 1] (0 = off)")
+        require(_finite(self.growth_stiffness_cap) and (0 <= self.growth_stiffness_cap <= 1
+                                                        or self.growth_stiffness_cap == -1),
+                "prepare.growth_stiffness_cap", self.growth_stiffness_cap,
+                "in [0, 1] (0 = off), or -1 (automatic)")
         require(isinstance(self.growth_interval, int) and 1 <= self.growth_interval,
                 "prepare.growth_interval", self.growth_interval, "an integer >= 1")
         require(isinstance(self.check_interval, int) and self.check_interval >= 1,

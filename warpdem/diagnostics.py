@@ -9,7 +9,9 @@ import warp as wp
 from mpi4py import MPI
 
 from warpdem.contact.kernels import gather_contacts
+from warpdem.neighbor.pairs import entry_index
 from warpdem.parallel.reduce import max_all, ordered_sum
+from warpdem.types import Vec3
 
 
 def measure_contacts(sim) -> None:
@@ -24,7 +26,8 @@ def measure_contacts(sim) -> None:
     outputs = [p.contact_force_sum, p.contact_number]
     if sim.pair_gather:
         wp.launch(sim.kernels.measure_pairs, dim=p.total_count,
-                  inputs=[p.position, p.radius, *lists, sim.params, history],
+                  inputs=[p.position, p.image, sim._cell(), p.radius, *lists, sim.params,
+                          history],
                   outputs=[nl.pair_value], device=sim.device)
         wp.launch(gather_contacts, dim=p.owned_count,
                   inputs=[nl.row_start, nl.partner_count, nl.incoming_start, nl.incoming_count,
@@ -34,7 +37,8 @@ def measure_contacts(sim) -> None:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
         wp.launch(sim.kernels.measure_contacts, dim=p.total_count,
-                  inputs=[nl.visit, p.position, p.radius, *lists, sim.params, history],
+                  inputs=[nl.visit, p.position, p.image, sim._cell(), p.radius, *lists,
+                          sim.params, history],
                   outputs=outputs, device=sim.device)
 
 
@@ -76,7 +80,54 @@ def diagnostics(sim) -> dict:
 
 
 def escaped(sim, margin: float) -> int:
-    """Number of particles whose centre is more than ``margin`` [m] outside the walls."""
+    """Number of particles whose centre is more than ``margin`` [m] outside the walls (none
+    can leave a periodic cell)."""
+    if sim.periodic:
+        return 0
     x = sim.owned("position")
     out = np.any((x < sim.walls.lower - margin) | (x > sim.walls.upper + margin), axis=1)
     return int(sim.comm.allreduce(int(out.sum()), op=MPI.SUM))
+
+
+def touching_pairs(sim) -> dict:
+    """The touching pairs whose lower-pid sphere this rank owns (each pair once over all
+    ranks): their rows, partner rows, entries, normal force and |tangential force| [N], the
+    force on the partner [N] and the branch vector to it [m] (to its image in a periodic
+    cell), from the law's ``forces`` (warpdem/contact/model.py)."""
+    p = sim.particles
+    nl = sim.neighbor
+    owned = p.owned_count
+    count = nl.partner_count.numpy()[:owned]
+    rows, _, entry = entry_index(nl.row_start.numpy()[:owned], count)
+    partner = nl.partner_row.numpy()[entry]
+    n = len(rows)
+    device = sim.device
+    normal = wp.zeros(n, dtype=wp.float64, device=device)
+    tangential = wp.zeros(n, dtype=wp.float64, device=device)
+    force = wp.zeros(n, dtype=Vec3, device=device)
+    branch = wp.zeros(n, dtype=Vec3, device=device)
+    if n:
+        wp.launch(sim.kernels.entry_forces, dim=n,
+                  inputs=[wp.array(rows.astype(np.int32), device=device),
+                          wp.array(partner.astype(np.int32), device=device),
+                          wp.array(entry.astype(np.int32), device=device), p.position,
+                          p.image, sim._cell(), p.radius, sim.params, nl.current.history],
+                  outputs=[normal, tangential, force, branch], device=device)
+    touching = normal.numpy() > 0
+    return {"row": rows[touching], "partner": partner[touching], "entry": entry[touching],
+            "normal_force": normal.numpy()[touching],
+            "shear_force": tangential.numpy()[touching],
+            "force": force.numpy()[touching], "branch": branch.numpy()[touching]}
+
+
+def contact_stress(sim) -> np.ndarray:
+    """sigma_ii = (1/V) sum over sphere-sphere contacts of f_b,i d_i [Pa] (compression
+    positive), V the box or cell volume: the Love-Weber stress of the contacts alone, without
+    the walls' contacts or the kinetic part (collective; math.fsum, so the same on any rank
+    count)."""
+    pairs = touching_pairs(sim)
+    terms = pairs["force"] * pairs["branch"]
+    # every pair once over the ranks; a correctly rounded sum does not depend on their order
+    total = np.concatenate(sim.comm.allgather(terms))
+    volume = float(np.prod(sim.walls.lengths))
+    return np.array([math.fsum(total[:, axis]) for axis in range(3)]) / volume

@@ -9,8 +9,13 @@ One step (every rank, in lock-step):
 5. walls move (servo / strain rate) from this step's exact wall forces;
 6. the largest displacement since the build plus the radius growth decides a rebuild at the
    next step when it exceeds skin / 2.
+In a periodic cell (``boundary = "periodic"``, warpdem/cell.py) there are no walls: step 3 adds
+the cell's contact stress sums, step 4 its kinetic sums, and in step 5 the cell's servo (the
+same WallServo, reading the cell as six walls) changes the lengths and every row is remapped
+affinely.
 Steps 4 and 6 share one collective (two non-blocking Allreduces, O(log P): a SUM of the 18
-wall integers and a MAX of the displacement's bit pattern), started after the integration and
+wall and 16 cell integers and a MAX of the displacement's bit pattern), started after the
+integration and
 completed after the next step's ghost refresh (one wait per step for the other ranks). A
 step launches two (gather: three) recorded kernels and reads two small status arrays; it
 allocates nothing.
@@ -25,6 +30,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
+from warpdem import cell as periodic_cell
 from warpdem.config import PAIR_SUM_MODES, MaterialConfig
 from warpdem.contact.kernels import kernels_for, record_force_launches
 from warpdem.contact.registry import LAWS
@@ -50,13 +56,16 @@ class UnstableError(RuntimeError):
 class StepState:
     """Where a run stands between steps, beyond the particles: step count, time [s], the last
     step's exact wall sums (18 int64: forces, stiffnesses, contact counts) and their
-    fixed-point resolutions [N], [N/m] (a checkpoint's contents; warpdem/io/checkpoint.py)."""
+    fixed-point resolutions [N], [N/m]; in a periodic cell ``cell`` (the last step's 16 cell
+    sums, the volume they were taken in [m^3], the deformation rate [1/s] and the sums'
+    resolutions [N m]; empty with walls). A checkpoint's contents (warpdem/io/checkpoint.py)."""
 
     step: int
     time: float
     wall_sums: tuple
     force_resolution: float
     stiffness_resolution: float
+    cell: dict = dataclasses.field(default_factory=dict)
 
 
 class Simulation:
@@ -77,13 +86,18 @@ class Simulation:
             pair forces are summed per particle (warpdem/contact/kernels.py; same bits on
             the CPU).
         resume: a StepState to continue from (a restart) instead of step 0.
+        boundary: 'walls', or 'periodic' (the servo's box is then a periodic cell,
+            warpdem/cell.py).
     """
 
     def __init__(self, comm: MPI.Comm, material: MaterialConfig, lower, upper, skin: float,
                  damping: float = 0.2, force_scale: float = 1.0, device: str = "cpu",
                  slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto",
-                 resume: StepState | None = None):
+                 resume: StepState | None = None, boundary: str = "walls"):
+        if boundary not in periodic_cell.BOUNDARIES:
+            raise ValueError(f"boundary must be one of {periodic_cell.BOUNDARIES}")
         self.comm = comm
+        self.periodic = boundary == "periodic"
         self.device = device
         if pair_sum not in PAIR_SUM_MODES:
             raise ValueError(f"pair_sum must be one of {PAIR_SUM_MODES}, not {pair_sum!r}")
@@ -94,7 +108,7 @@ class Simulation:
         self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
-        self.domain = Domain(comm)
+        self.domain = Domain(comm, self.periodic)
         self.walls = servo or WallServo(lower, upper)
         self.walls.lower[:] = lower
         self.walls.upper[:] = upper
@@ -105,22 +119,43 @@ class Simulation:
         self.params = self.law.build_params(material, self._dt)
         self._constants_version = 0
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
+        self.cell_sum = wp.zeros(periodic_cell.CELL_SUM_SIZE, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
-        self._step_buffer = np.zeros(19, dtype=np.int64)
-        self._step_reduced = np.zeros(19, dtype=np.int64)
+        self._sums = 18 + periodic_cell.CELL_SUM_SIZE
+        self._step_buffer = np.zeros(self._sums + 1, dtype=np.int64)
+        self._step_reduced = np.zeros(self._sums + 1, dtype=np.int64)
         self._pending = False
         self._requests: list = []
         self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
         self.stiffness_resolution = 0.0
         """Set from the law's typical wall stiffness at the first ``load`` (or ``resume``)."""
+        self.cell_stress_resolution = 0.0
+        self.cell_stiffness_resolution = 0.0
+        """Fixed-point units of the cell sums [N m] (set with the stiffness resolution)."""
+        self.cell_rate = np.zeros(3)
+        """Deformation rate D of the cell in the last step [1/s] (periodic)."""
+        self._cell_scale = np.ones(3)
+        """Product of the cell's length ratios since the last build (periodic)."""
+        self.cell_stress = np.zeros((3, 3))
+        """Cell stress tensor of the last step [Pa], compression positive (periodic)."""
+        self.cell_stiffness = np.zeros(3)
+        """dsigma_ii / deps_ii of the last step per axis [Pa] (periodic)."""
         self.step_count = 0
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
+        self._cell_sums = np.zeros(periodic_cell.CELL_SUM_SIZE, dtype=np.int64)
+        self._cell_volume = 0.0
         if resume is not None:
             self.step_count, self.time = int(resume.step), float(resume.time)
             self.force_resolution = resume.force_resolution
             self.stiffness_resolution = resume.stiffness_resolution
             self._set_wall_sums(np.asarray(resume.wall_sums, dtype=np.int64))
+            if self.periodic:
+                c = resume.cell
+                self.cell_stress_resolution = c["stress_resolution"]
+                self.cell_stiffness_resolution = c["stiffness_resolution"]
+                self.cell_rate = np.asarray(c["rate"], dtype=np.float64)
+                self._set_cell_sums(np.asarray(c["sums"], dtype=np.int64), c["volume"])
         self.radius_growth = 0.0
         self.r_max = 0.0
         self.needs_rebuild = True
@@ -140,7 +175,8 @@ class Simulation:
         run = config.run
         return cls(comm, material, servo.lower, servo.upper, skin=run.skin_factor * radius_mean,
                    damping=run.damping, force_scale=force_scale, device=run.device,
-                   servo=servo, pair_sum=run.pair_sum, resume=resume)
+                   servo=servo, pair_sum=run.pair_sum, resume=resume,
+                   boundary=config.sample.boundary)
 
     # ---- set-up ---------------------------------------------------------------------------
 
@@ -168,8 +204,14 @@ class Simulation:
 
     def state(self) -> StepState:
         """The StepState of this moment (after a completed step)."""
+        cell = {}
+        if self.periodic:
+            cell = {"sums": [int(v) for v in self._cell_sums], "volume": self._cell_volume,
+                    "rate": [float(v) for v in self.cell_rate],
+                    "stress_resolution": self.cell_stress_resolution,
+                    "stiffness_resolution": self.cell_stiffness_resolution}
         return StepState(self.step_count, self.time, tuple(int(v) for v in self.wall_sums),
-                         self.force_resolution, self.stiffness_resolution)
+                         self.force_resolution, self.stiffness_resolution, cell)
 
     def load(self, pid: np.ndarray, position: np.ndarray, radius: np.ndarray,
              velocity: np.ndarray | None = None, angular_velocity: np.ndarray | None = None,
@@ -198,6 +240,9 @@ class Simulation:
                   "inertia": 0.4 * mass * r**2}
         for name, array in (fields or {}).items():
             values[name] = array[rows]
+        if self.periodic:
+            values["image"] = periodic_cell.wrap_images(position[rows], self.walls.lower,
+                                                        self.walls.upper, (0, 1, 2))
         for name, array in values.items():
             p.set_rows(name, array)
         self.neighbor.clear()
@@ -209,6 +254,8 @@ class Simulation:
             r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
             self.stiffness_resolution = self.law.stiffness_scale(
                 self.material, max(r_mean, 1e-300)) * 2.0**-FIXED_POINT_BITS
+            self.cell_stress_resolution = self.force_resolution * r_mean
+            self.cell_stiffness_resolution = self.stiffness_resolution * r_mean**2
         self.needs_rebuild = True
 
     def mark_shear_start(self) -> None:
@@ -246,7 +293,14 @@ class Simulation:
         self.domain.build_ghosts(p, self.neighbor, lower, upper, halo)
         self.neighbor.reserve(p.capacity, self.neighbor.slots)
         sub_lower, sub_upper = self.domain.bounds(lower, upper)
-        self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max)
+        positions = None
+        if self.periodic:
+            positions = wp.empty(p.total_count, dtype=Vec3, device=self.device)
+            wp.launch(periodic_cell.image_positions, dim=p.total_count,
+                      inputs=[p.position, p.image, Vec3(*self.walls.lengths)],
+                      outputs=[positions], device=self.device)
+            self._cell_scale = np.ones(3)
+        self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max, positions)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
         self.timers["neighbor"] += time.perf_counter() - tick
@@ -278,20 +332,49 @@ class Simulation:
         key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version)
         if self._launches is not None and self._launches[0] == key:
             return self._launches[1]
-        walls = [Vec3(*self.walls.lower), Vec3(*self.walls.upper),
+        lower, upper = self._wall_planes()
+        walls = [Vec3(*lower), Vec3(*upper),
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
         forces = record_force_launches(self.kernels, self.pair_gather, p, nl, self.params,
-                                       walls, self.wall_sum)
+                                       self._cell(), walls, self.wall_sum, self.cell_sum)
         integrate = record_integrate(p, self.damping, self._dt, self.status)
         launches = {"forces": forces, "integrate": integrate}
+        if self.periodic:
+            launches["kinetic"] = wp.launch(
+                periodic_cell.kinetic_stress, dim=p.owned_count,
+                inputs=[p.velocity, p.mass, self._cell()], outputs=[self.cell_sum],
+                device=self.device, record_cmd=True)
+            zero = Vec3(0.0, 0.0, 0.0)
+            launches["remap"] = wp.launch(
+                periodic_cell.remap_affine, dim=p.total_count,
+                inputs=[zero, zero, zero, p.owned_count, p.position, p.position_ref],
+                device=self.device, record_cmd=True)
         self._launches = (key, launches)
         return launches
 
+    def _wall_planes(self) -> tuple:
+        """The wall planes the force kernels see: the servo's walls, or none in a cell."""
+        if self.periodic:
+            far = np.full(3, periodic_cell.FAR_WALL)
+            return -far, far
+        return self.walls.lower, self.walls.upper
+
+    def _cell(self) -> periodic_cell.Cell:
+        """The Cell struct of this step (lengths, deformation rate, resolutions)."""
+        return periodic_cell.cell_struct(self.periodic, self.walls.lengths, self.cell_rate,
+                                         self.cell_stress_resolution,
+                                         self.cell_stiffness_resolution)
+
     def _launch_forces(self) -> None:
         forces = self._record()["forces"]
-        # the last launch takes the walls (the scatter kernel or the gather pass)
-        forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
-        forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
+        if self.periodic:
+            # the launch that reads the pairs takes the cell of this step
+            forces[0].set_param_by_name("cell", self._cell())
+            self.cell_sum.zero_()
+        else:
+            # the last launch takes the walls (the scatter kernel or the gather pass)
+            forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
+            forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
         self.wall_sum.zero_()
         if not self.pair_gather:
             self.particles.force.zero_()
@@ -305,15 +388,38 @@ class Simulation:
         self.wall_stiffness = sums[6:12] * self.stiffness_resolution
         self.wall_contacts = sums[12:18]
 
+    def _set_cell_sums(self, sums: np.ndarray, volume: float) -> None:
+        """The cell's stress and its six-wall view for the servo, from the reduced cell sums
+        taken in a cell of ``volume`` [m^3]."""
+        self._cell_sums = sums.copy()
+        self._cell_volume = float(volume)
+        self.cell_stress = periodic_cell.cell_stress(sums, self.cell_stress_resolution, volume)
+        self.cell_stiffness = periodic_cell.cell_stiffness(sums, self.cell_stiffness_resolution,
+                                                           volume)
+        self._cell_as_walls()
+
+    def _cell_as_walls(self) -> None:
+        """wall_force, wall_stiffness, wall_contacts: the cell's stress and stiffness seen as
+        six walls of the current cell (so ``walls.stresses`` gives the cell stress)."""
+        self.wall_force, self.wall_stiffness, self.wall_contacts = periodic_cell.servo_inputs(
+            self.cell_stress, self.cell_stiffness, self.walls.lengths, self.walls.areas(),
+            int(self._cell_sums[9]))
+
     def compute_forces(self) -> None:
         """Contact and wall forces of the current positions; exact wall sums (collective)."""
         self._launch_forces()
         self._set_wall_sums(exact_sum(self.comm, self.wall_sum.numpy()))
+        if self.periodic:
+            self._set_cell_sums(exact_sum(self.comm, self.cell_sum.numpy()),
+                                float(np.prod(self.walls.lengths)))
 
     def integrate(self) -> float:
         """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
         self.status.zero_()
-        self._record()["integrate"].launch()
+        launches = self._record()
+        launches["integrate"].launch()
+        if self.periodic:
+            launches["kinetic"].launch()
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
@@ -321,15 +427,17 @@ class Simulation:
         """Start the step's collective: exact wall sums (int64 SUM) and the largest displacement
         (MAX; non-negative doubles order like their int64 bit patterns)."""
         local = self._step_buffer
+        n = self._sums
         local[:18] = self.wall_sum.numpy()
-        local[18:] = np.array([moved], dtype=np.float64).view(np.int64)
+        local[18:n] = self.cell_sum.numpy()
+        local[n:] = np.array([moved], dtype=np.float64).view(np.int64)
         if self.comm.size > 1:
             # two reductions (O(log P) each): integer sums are exact in any order, and the
             # MAX of the bit patterns is the MAX of the non-negative doubles
             reduced = self._step_reduced
             self._requests = [
-                self.comm.Iallreduce(local[:18], reduced[:18], op=MPI.SUM),
-                self.comm.Iallreduce(local[18:], reduced[18:], op=MPI.MAX)]
+                self.comm.Iallreduce(local[:n], reduced[:n], op=MPI.SUM),
+                self.comm.Iallreduce(local[n:], reduced[n:], op=MPI.MAX)]
         self._pending = True
 
     def _finish_step(self) -> None:
@@ -346,9 +454,17 @@ class Simulation:
         else:
             reduced = self._step_buffer
         self._pending = False
+        n = self._sums
         self._set_wall_sums(reduced[:18].copy())
-        moved = float(reduced[18:].view(np.float64)[0])
-        self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
+        moved = float(reduced[n:].view(np.float64)[0])
+        if self.periodic:
+            lower, lengths = self.walls.lower.copy(), self.walls.lengths
+            self._set_cell_sums(reduced[18:n].copy(), float(np.prod(lengths)))
+            self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
+            self._cell_as_walls()
+            moved += self._deform_cell(lower, lengths)
+        else:
+            self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
         if not math.isfinite(moved):
@@ -357,6 +473,22 @@ class Simulation:
             self.needs_rebuild = True
         self.timers["wait"] += waited
         self.timers["walls"] += time.perf_counter() - tick - waited
+
+    def _deform_cell(self, old_lower: np.ndarray, old_lengths: np.ndarray) -> float:
+        """Remap every row affinely from the cell [old_lower, old_lower + old_lengths] to the
+        servo's new one; set the deformation rate; return the bound on a listed pair's
+        distance change from the cell's deformation since the build [m], which counts like a
+        displacement in the rebuild decision (warpdem/cell.py)."""
+        scale = self.walls.lengths / old_lengths
+        remap = self._record()["remap"]
+        remap.set_param_by_name("old_lower", Vec3(*old_lower))
+        remap.set_param_by_name("new_lower", Vec3(*self.walls.lower))
+        remap.set_param_by_name("scale", Vec3(*scale))
+        remap.launch()
+        self.cell_rate = (scale - 1.0) / self.dt
+        self._cell_scale = self._cell_scale * scale
+        reach = 2.0 * (self.r_max + self.radius_growth) + self.skin
+        return 0.5 * (reach + self.skin) * float(np.max(np.abs(self._cell_scale - 1.0)))
 
     def _step(self) -> None:
         timers = self.timers
@@ -389,6 +521,12 @@ class Simulation:
     def owned(self, name: str) -> np.ndarray:
         """Host view of the owned rows of a particle field."""
         return self.particles.host(name, slice(0, self.particles.owned_count))
+
+    def cell_positions(self, position: np.ndarray) -> np.ndarray:
+        """``position`` brought into the periodic cell (unchanged with walls) [m]."""
+        if not self.periodic:
+            return position
+        return periodic_cell.wrapped(position, self.walls.lower, self.walls.upper, (0, 1, 2))
 
     def gather(self, names: list[str]) -> dict[str, np.ndarray]:
         """Owned fields of all ranks sorted by pid, on every rank."""

@@ -44,6 +44,8 @@ PARTICLE_FIELDS: dict[str, Field] = {
         Role.BORDER | Role.FORWARD | Role.EXCHANGE
     ),
     "radius": Field(Real, "Radius [m]", Role.BORDER | Role.EXCHANGE),
+    "image": Field(wp.vec3i, "Periodic image k: the row lies at position + k L [-] "
+                   "(warpdem/cell.py; zero with walls)", Role.BORDER),
     "mass": Field(Real, "Mass [kg]", Role.EXCHANGE),
     "inertia": Field(Real, "Moment of inertia 2/5 m R^2 [kg m^2]", Role.EXCHANGE),
     "position_ref": Field(Vec3, "Centre at the last neighbour-list build [m]", Role.EXCHANGE),

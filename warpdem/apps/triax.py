@@ -31,7 +31,7 @@ from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
-from warpdem.diagnostics import diagnostics, escaped, measure_contacts
+from warpdem.diagnostics import contact_stress, diagnostics, escaped, measure_contacts
 from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, read_packing,
                              sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
@@ -268,11 +268,25 @@ class Triaxial:
                                 goal_porosity=0.0 if by_stress else p.expand_porosity,
                                 fast=p.max_multiplier, slow=p.final_max_multiplier,
                                 slow_fraction=p.slow_stress_fraction,
-                                growth_cap=p.growth_stiffness_cap)
+                                growth_cap=self.growth_cap())
+
+    def growth_cap(self) -> float:
+        """prepare.growth_stiffness_cap resolved: automatic (-1) is off with walls and 0.5 in
+        a periodic cell, where the whole packing jams at once (no compliant wall layer) and
+        uncapped growth swings between jam and collapse (docs/periodic.md)."""
+        cap = self.config.prepare.growth_stiffness_cap
+        if cap == -1.0:
+            return 0.5 if self.config.sample.boundary == "periodic" else 0.0
+        return cap
 
     def packing_stiffness(self, radius_mean: float) -> float:
         """K_p = dp / d ln R estimated at the walls [Pa]: the mean over the six walls of
-        K_w R_mean / A (exact wall stiffness sums, so the same on every rank)."""
+        K_w R_mean / A (exact wall stiffness sums, so the same on every rank). In a periodic
+        cell from the contacts themselves: a growth d ln R changes every overlap by |d| d ln R,
+        so dp / d ln R = (1/3V) sum k_n |d|^2, which is 5/3 of the mean axis stiffness
+        K_i = (1/V) sum k_n d_i^4 / |d|^2 of an isotropic fabric (<n_i^4> = 1/5)."""
+        if self.sim.periodic:
+            return 5.0 / 3.0 * float(np.mean(self.sim.cell_stiffness))
         areas = np.repeat(self.sim.walls.areas(), 2)
         return float(np.mean(self.sim.wall_stiffness * radius_mean / areas))
 
@@ -357,6 +371,8 @@ class Triaxial:
         sim.set_material(m)
         self.info["porosity_initial"] = d["porosity"]
         self.info["porosity_interior"] = self.interior_porosity(d["radius_mean"])
+        self.info["stress_initial"] = [float(v) for v in self.axis_stresses()]
+        self.info["contact_stress_initial"] = [float(v) for v in contact_stress(sim)]
         self.info["coordination_number_initial"] = d["coordination_number"]
         self.info["radius_mean"] = d["radius_mean"]
         self.info["box_initial"] = [float(v) for v in sim.walls.lengths]
@@ -372,7 +388,8 @@ class Triaxial:
         side (collective; warpdem/porosity.py)."""
         spheres = self.sim.gather(["position", "radius"])
         margin = INTERIOR_MARGIN_DIAMETERS * 2.0 * radius_mean
-        return interior_porosity(spheres["position"], spheres["radius"], self.sim.walls.lower,
+        return interior_porosity(self.sim.cell_positions(spheres["position"]),
+                                 spheres["radius"], self.sim.walls.lower,
                                  self.sim.walls.upper, margin)
 
     def record_interval(self) -> tuple[int, int]:
@@ -553,6 +570,8 @@ class Triaxial:
             "steps": sim.step_count,
             "wall_time_s": wall_time, "porosity_initial": self.info["porosity_initial"],
             "porosity_interior": self.info["porosity_interior"],
+            "stress_initial": self.info.get("stress_initial"),
+            "contact_stress_initial": self.info.get("contact_stress_initial"),
             **values,
             "inertial_number": numbers["inertial_number"],
             "stiffness_number": stiffness_number,
@@ -569,8 +588,10 @@ class Triaxial:
         return summary
 
     def final_state(self) -> dict:
-        """pid-sorted particle arrays (collective)."""
-        return self.sim.gather(["position", "velocity", "angular_velocity", "radius"])
+        """pid-sorted particle arrays (collective); positions inside a periodic cell."""
+        state = self.sim.gather(["position", "velocity", "angular_velocity", "radius"])
+        state["position"] = self.sim.cell_positions(state["position"])
+        return state
 
 
 def print_table(summary: dict, stream=sys.stdout) -> None:

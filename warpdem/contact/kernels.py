@@ -20,14 +20,20 @@ the decomposition. Two ways give exactly that sum:
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
   and walls, in one thread per particle: deterministic on any device, and bit-identical to
   the scatter on the CPU (same additions in the same order; tested).
+
+In a periodic cell (warpdem/cell.py) the branch vector of a pair adds the image offset
+(k_b - k_a) L and b's velocity the cell's affine part D d; the owned row of each pair's
+lower-pid sphere adds the pair to the cell's stress sums. With walls (``cell.periodic`` = 0)
+neither is touched.
 """
 
 from dataclasses import dataclass
 
 import warp as wp
 
+from warpdem.cell import Cell, add_pair_stress, image_shift
 from warpdem.contact.laws import wall_overlap
-from warpdem.contact.model import ContactLaw
+from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.types import Real, Vec3
 
 
@@ -87,23 +93,65 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                     wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
         return out
 
+    @wp.func
+    def branch(a: int, b: int, position: wp.array(dtype=Vec3),
+               image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
+        """The branch vector from a's centre to b's (b's image in a periodic cell) [m]."""
+        d = position[b] - position[a]
+        if cell.periodic == 1:
+            d = d + image_shift(image[a], image[b], cell.length)
+        return d
+
+    @wp.func
+    def evaluate(a: int, b: int, k: int, x_a: Vec3, v_a: Vec3, image_a: wp.vec3i,
+                 position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
+                 angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                 image: wp.array(dtype=wp.vec3i), owned_count: int, params: Params,
+                 cell: Cell, history: wp.array(dtype=History),
+                 cell_sum: wp.array(dtype=wp.int64)) -> PairResult:
+        """The law's pair of entry k of row a (centre x_a, velocity v_a, image image_a): in a
+        periodic cell with b's image offset and affine velocity, and added to the cell sums
+        when a is owned (each pair once)."""
+        d = position[b] - x_a
+        v_b = velocity[b]
+        periodic = cell.periodic == 1
+        if periodic:
+            d = d + image_shift(image_a, image[b], cell.length)
+            v_b = v_b + wp.cw_mul(cell.rate, d)
+        pair = pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
+        if periodic and pair.touching == 1 and a < owned_count:
+            add_pair_stress(cell, pair.force, d, pair.normal_force, pair.overlap, cell_sum)
+        return pair
+
+    @wp.func
+    def row_image(a: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> wp.vec3i:
+        """Row a's image (read only in a periodic cell)."""
+        if cell.periodic == 1:
+            return image[a]
+        return wp.vec3i(0, 0, 0)
+
     @wp.kernel(enable_backward=False, module="unique")
     def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
+                radius: wp.array(dtype=Real), image: wp.array(dtype=wp.vec3i),
+                partner_row: wp.array(dtype=wp.int32),
                 row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
-                owned_count: int, params: Params, wall_lo: Vec3, wall_hi: Vec3,
+                owned_count: int, params: Params, cell: Cell, wall_lo: Vec3, wall_hi: Vec3,
                 force_resolution: Real, stiffness_resolution: Real,
                 history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3), wall_sum: wp.array(dtype=wp.int64)):
+                torque: wp.array(dtype=Vec3), wall_sum: wp.array(dtype=wp.int64),
+                cell_sum: wp.array(dtype=wp.int64)):
         """Scatter form (serial CPU order; see the module notes). Zero force and torque
         first."""
         a = visit[wp.tid()]
         e0 = row_start[a]
+        x_a = position[a]
+        v_a = velocity[a]
+        image_a = row_image(a, image, cell)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            pair = pair_law(a, b, k, position, velocity, angular_velocity, radius, params,
-                            history)
+            pair = evaluate(a, b, k, x_a, v_a, image_a, position, velocity, angular_velocity,
+                            radius, image, owned_count, params, cell, history, cell_sum)
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
@@ -120,17 +168,24 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
     @wp.kernel(enable_backward=False, module="unique")
     def pair_forces(position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                    image: wp.array(dtype=wp.vec3i),
                     partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
-                    partner_count: wp.array(dtype=wp.int32), params: Params,
+                    partner_count: wp.array(dtype=wp.int32), owned_count: int,
+                    params: Params, cell: Cell,
                     history: wp.array(dtype=History), pair_force: wp.array(dtype=Vec3),
-                    pair_torque_a: wp.array(dtype=Vec3), pair_torque_b: wp.array(dtype=Vec3)):
+                    pair_torque_a: wp.array(dtype=Vec3), pair_torque_b: wp.array(dtype=Vec3),
+                    cell_sum: wp.array(dtype=wp.int64)):
         """Gather form, first pass: each row's pairs, results stored per entry (zero when
-        open)."""
+        open); the cell sums as in the scatter."""
         a = wp.tid()
         e0 = row_start[a]
+        x_a = position[a]
+        v_a = velocity[a]
+        image_a = row_image(a, image, cell)
         for k in range(e0, e0 + partner_count[a]):
-            pair = pair_law(a, partner_row[k], k, position, velocity, angular_velocity, radius,
-                            params, history)
+            pair = evaluate(a, partner_row[k], k, x_a, v_a, image_a, position, velocity,
+                            angular_velocity, radius, image, owned_count, params, cell,
+                            history, cell_sum)
             pair_force[k] = pair.force
             pair_torque_a[k] = pair.torque_a
             pair_torque_b[k] = pair.torque_b
@@ -167,16 +222,18 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
 
     @wp.func
     def magnitude(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
+                  image: wp.array(dtype=wp.vec3i), cell: Cell,
                   radius: wp.array(dtype=Real), params: Params,
                   history: wp.array(dtype=History)) -> Real:
         """|F_n n + F_s| [N] of entry k; 0 if open (a touching pair has F_n > 0)."""
-        c = forces_law(a, b, k, position, radius, params, history)
+        c = forces_law(a, b, k, branch(a, b, position, image, cell), radius, params, history)
         if c.normal <= Real(0.0):
             return Real(0.0)
         return wp.sqrt(c.normal * c.normal + wp.dot(c.tangential, c.tangential))
 
     @wp.kernel(enable_backward=False, module="unique")
     def measure_contacts(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                         image: wp.array(dtype=wp.vec3i), cell: Cell,
                          radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                          row_start: wp.array(dtype=wp.int32),
                          partner_count: wp.array(dtype=wp.int32), params: Params,
@@ -190,7 +247,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         e0 = row_start[a]
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            value = magnitude(a, b, k, position, radius, params, history)
+            value = magnitude(a, b, k, position, image, cell, radius, params, history)
             if value > Real(0.0):
                 wp.atomic_add(contact_force_sum, a, value)
                 wp.atomic_add(contact_force_sum, b, value)
@@ -198,7 +255,8 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                 wp.atomic_add(contact_number, b, 1)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def measure_pairs(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+    def measure_pairs(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec3i),
+                      cell: Cell, radius: wp.array(dtype=Real),
                       partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
                       partner_count: wp.array(dtype=wp.int32), params: Params,
                       history: wp.array(dtype=History), pair_value: wp.array(dtype=Real)):
@@ -206,39 +264,49 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         a = wp.tid()
         e0 = row_start[a]
         for k in range(e0, e0 + partner_count[a]):
-            pair_value[k] = magnitude(a, partner_row[k], k, position, radius, params, history)
+            pair_value[k] = magnitude(a, partner_row[k], k, position, image, cell, radius,
+                                     params, history)
 
     @wp.kernel(enable_backward=False, module="unique")
     def entry_forces(row: wp.array(dtype=wp.int32), partner: wp.array(dtype=wp.int32),
                      entry: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                     image: wp.array(dtype=wp.vec3i), cell: Cell,
                      radius: wp.array(dtype=Real), params: Params,
                      history: wp.array(dtype=History), normal: wp.array(dtype=Real),
-                     tangential: wp.array(dtype=Real)):
-        """Normal force and |tangential force| [N] of the listed entries (VTU output)."""
+                     tangential: wp.array(dtype=Real), force_b: wp.array(dtype=Vec3),
+                     branch_vector: wp.array(dtype=Vec3)):
+        """Normal force, |tangential force| [N], the force on the partner [N] and the branch
+        vector [m] of the listed entries (VTU output, contact stress)."""
         i = wp.tid()
-        c = forces_law(row[i], partner[i], entry[i], position, radius, params, history)
+        d = branch(row[i], partner[i], position, image, cell)
+        c = forces_law(row[i], partner[i], entry[i], d, radius, params, history)
         normal[i] = c.normal
         tangential[i] = wp.length(c.tangential)
+        branch_vector[i] = d
+        if c.normal > Real(0.0):
+            force_b[i] = c.normal * wp.normalize(d) + c.tangential
 
     return LawKernels(scatter, pair_forces, gather_forces, measure_contacts, measure_pairs,
                       entry_forces)
 
 
-def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, walls: list,
-                          wall_sum: wp.array) -> list:
+def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell: Cell,
+                          walls: list, wall_sum: wp.array, cell_sum: wp.array) -> list:
     """Recorded launches of one step's contact and wall forces over the particles ``p`` and
     the neighbour list ``nl``: the scatter kernel, or the pair pass and the gather pass. The
     last launch takes the walls ``[lower, upper, force resolution, stiffness resolution]``
-    (its wall_lo / wall_hi are set before each launch)."""
+    (its wall_lo / wall_hi are set before each launch); the launches that read the pairs
+    take ``cell`` (set before each launch in a periodic cell, warpdem/cell.py)."""
     history = nl.current.history
     lists = [nl.partner_row, nl.row_start, nl.partner_count]
     if gather:
         pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
         return [
             wp.launch(kernels.pair_forces, dim=p.total_count,
-                      inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
-                              params],
-                      outputs=[history] + pairs, device=p.device, record_cmd=True),
+                      inputs=[p.position, p.velocity, p.angular_velocity, p.radius, p.image,
+                              *lists, p.owned_count, params, cell],
+                      outputs=[history] + pairs + [cell_sum], device=p.device,
+                      record_cmd=True),
             wp.launch(kernels.gather_forces, dim=p.owned_count,
                       inputs=[p.position, p.radius, nl.row_start, nl.partner_count,
                               nl.incoming_start, nl.incoming_count, nl.incoming_entry, *pairs,
@@ -247,9 +315,9 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, wall
         ]
     return [wp.launch(kernels.scatter, dim=p.total_count,
                       inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                              *lists, p.owned_count, params, *walls],
-                      outputs=[history, p.force, p.torque, wall_sum], device=p.device,
-                      record_cmd=True)]
+                              p.image, *lists, p.owned_count, params, cell, *walls],
+                      outputs=[history, p.force, p.torque, wall_sum, cell_sum],
+                      device=p.device, record_cmd=True)]
 
 
 @wp.kernel(enable_backward=False)

@@ -10,11 +10,13 @@ warpdem/contact/registry.py) declares:
   that block by partner pid and never look inside it; only the law's functions read it;
 - its Warp functions with the fixed signatures below, from which warpdem/contact/kernels.py
   builds the force, diagnostics and output kernels of that law:
-  - ``pair(a, b, k, position, velocity, angular_velocity, radius, params, history)`` ->
-    PairResult: the force on b and both torques of the pair in entry k, updating its history
-    (cleared when the pair opens);
-  - ``forces(a, b, k, position, radius, params, history)`` -> ContactForces: the normal force
-    and the stored tangential force of entry k from the current positions (diagnostics, VTU);
+  - ``pair(a, b, k, d, velocity_a, velocity_b, angular_velocity, radius, params, history)``
+    -> PairResult: the force on b and both torques of the pair in entry k, updating its
+    history (cleared when the pair opens); ``d`` is the branch vector from a's centre to b's
+    (to b's periodic image in a periodic cell) and ``velocity_a``, ``velocity_b`` the centres'
+    velocities (b's image's, with the cell's affine part; warpdem/contact/kernels.py);
+  - ``forces(a, b, k, d, radius, params, history)`` -> ContactForces: the normal force and
+    the stored tangential force of entry k from the branch vector (diagnostics, VTU);
   - ``wall(radius, overlap, params)`` -> wp.vec2d: (normal force [N], tangent stiffness
     dF/du [N/m]) of a sphere on a frictionless plane (walls and the servo's stiffness sum);
 - its time step scale (``time_step``, multiplied by run.dt_factor) and the typical wall
@@ -47,12 +49,15 @@ class HistoryField:
 
 @wp.struct
 class PairResult:
-    """Force on b (a gets the opposite) and the torques on a and b of one touching pair."""
+    """Force on b (a gets the opposite) and the torques on a and b of one touching pair; its
+    normal force [N] and overlap [m] (the periodic cell's stiffness sum, warpdem/cell.py)."""
 
     touching: int
     force: Vec3
     torque_a: Vec3
     torque_b: Vec3
+    normal_force: Real
+    overlap: Real
 
 
 @wp.struct

@@ -82,8 +82,9 @@ def spring_pair(stiffness):
         a: int,
         b: int,
         k: int,
-        position: wp.array(dtype=Vec3),
-        velocity: wp.array(dtype=Vec3),
+        d: Vec3,
+        velocity_a: Vec3,
+        velocity_b: Vec3,
         angular_velocity: wp.array(dtype=Vec3),
         radius: wp.array(dtype=Real),
         params: Any,
@@ -95,9 +96,10 @@ def spring_pair(stiffness):
         result.force = zero
         result.torque_a = zero
         result.torque_b = zero
+        result.normal_force = Real(0.0)
+        result.overlap = Real(0.0)
         springs = params.springs
         dt = springs.dt
-        d = position[b] - position[a]
         distance = wp.length(d)
         overlap = radius[a] + radius[b] - distance
         block = history[k]
@@ -117,7 +119,7 @@ def spring_pair(stiffness):
         # along n; with these branch vectors a rigid motion of the pair gives exactly zero
         branch_a = (radius[a] - Real(0.5) * overlap) * n
         branch_b = -(radius[b] - Real(0.5) * overlap) * n
-        v_rel = (velocity[b] + wp.cross(w_b, branch_b)) - (velocity[a] + wp.cross(w_a, branch_a))
+        v_rel = (velocity_b + wp.cross(w_b, branch_b)) - (velocity_a + wp.cross(w_a, branch_a))
         du = (v_rel - wp.dot(v_rel, n) * n) * dt
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
         fs_old = part(block, SHEAR)
@@ -145,6 +147,8 @@ def spring_pair(stiffness):
         f_b = fn * n + fs
         m_total = moment + mt * n
         result.touching = 1
+        result.normal_force = fn
+        result.overlap = overlap
         result.force = f_b
         result.torque_a = wp.cross(branch_a, -f_b) - m_total
         result.torque_b = wp.cross(branch_b, f_b) + m_total
@@ -161,7 +165,7 @@ def spring_forces(stiffness):
         a: int,
         b: int,
         k: int,
-        position: wp.array(dtype=Vec3),
+        d: Vec3,
         radius: wp.array(dtype=Real),
         params: Any,
         history: wp.array(dtype=SpringHistory),
@@ -169,7 +173,7 @@ def spring_forces(stiffness):
         out = ContactForces()
         out.normal = Real(0.0)
         out.tangential = Vec3(Real(0.0), Real(0.0), Real(0.0))
-        overlap = radius[a] + radius[b] - wp.length(position[b] - position[a])
+        overlap = radius[a] + radius[b] - wp.length(d)
         if overlap > Real(0.0):
             out.normal = stiffness(radius[a], radius[b], overlap, params)[0]
             out.tangential = part(history[k], SHEAR)

@@ -4,7 +4,8 @@
 radius, mass, inertia, ...), each particle's contact-history slots (partner pids and the
 contact law's history blocks, whatever the law keeps in them; the law's name and block layout
 are attributes), and the walls with their servo state, the material of the current phase, dt,
-the StepState (step, time, the last exact wall sums and their resolutions), the phase and its
+the StepState (step, time, the last exact wall sums and their resolutions; in a periodic cell
+the cell's sums, volume and deformation rate), the phase and its
 loop state, the recorded series, the VTU frame list and the resolved config. It is written to
 ``checkpoint.h5.tmp`` and renamed, so a crash leaves the previous checkpoint intact; results.h5
 is rewritten (also atomically) at the same moments, so the curves can be read while the run
@@ -31,7 +32,10 @@ from warpdem.parallel.reduce import gather_by_pid
 from warpdem.phases import FINISHED
 
 FORMAT = "warpdem-checkpoint"
-VERSION = 4
+VERSION = 5
+READABLE_VERSIONS = (4, 5)
+"""Version 5 adds the periodic cell's state to the StepState (empty with walls), so a
+version 4 checkpoint (walls) restores unchanged."""
 LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 
@@ -135,9 +139,9 @@ def read_checkpoint(directory: Path) -> dict:
         with h5py.File(path, "r") as f:
             if f.attrs.get("format") != FORMAT or not f.attrs.get("complete", False):
                 raise ConfigError(f"--resume {str(path)!r}: not a warpdem checkpoint")
-            if int(f.attrs["version"]) != VERSION:
+            if int(f.attrs["version"]) not in READABLE_VERSIONS:
                 raise ConfigError(f"--resume {str(path)!r}: checkpoint version "
-                                  f"{f.attrs['version']} is not {VERSION}")
+                                  f"{f.attrs['version']} is not one of {READABLE_VERSIONS}")
             data = {"config": f.attrs["config"], "config_hash": f.attrs["config_hash"],
                     "run_id": f.attrs["run_id"], "state": json.loads(f.attrs["state"]),
                     "particles": {k: np.asarray(v) for k, v in f["particles"].items()},
@@ -187,6 +191,8 @@ def _self_check(data: dict, path: Path) -> None:
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
             and np.all(upper > lower)):
         fail(f"walls {lower.tolist()} - {upper.tolist()}")
+    if config.sample.boundary == "periodic":
+        return  # positions are unwrapped: a sphere may have crossed any face
     margin = 2.0 * float(part["radius"].max())
     outside = np.any((part["position"] < lower - margin) | (part["position"] > upper + margin),
                      axis=1)

@@ -8,7 +8,9 @@ Layout under ``DIR/vtk/``:
   cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N]
   and the contact law's history outputs (both laws: rolling_moment [N m]) (force chains);
 - ``walls_FFFFF.vtu`` (rank 0): the six walls as quads with cell data wall (0..5) and
-  normal_stress [Pa];
+  normal_stress [Pa]; in a periodic cell ``cell_FFFFF.vtu``, the cell's six faces (its
+  deforming box) with the cell stress's normal components, and ``cell.pvd``; particles are
+  drawn inside the cell and a contact across a face as a line to the partner's image;
 - ``particles_FFFFF.pvtu``, ``contacts_FFFFF.pvtu``: the pieces of one frame;
 - ``particles.pvd``, ``contacts.pvd``, ``walls.pvd``: every frame with its simulation time.
 Open ``particles.pvd`` (and the two others) in ParaView 5.11+.
@@ -20,7 +22,6 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from mpi4py import MPI
 
-from warpdem.neighbor.pairs import entry_index
 
 VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64",
              np.dtype(np.int32): "Int32"}
@@ -60,34 +61,22 @@ def contact_network(sim) -> dict:
     """Touching pairs whose lower-pid sphere is owned here: endpoints, the normal and
     tangential force magnitudes (the law's ``forces``, warpdem/contact/model.py) and the
     magnitude of every history field the law marks for output."""
-    import warp as wp
+    from warpdem.diagnostics import touching_pairs
 
     p = sim.particles
     nl = sim.neighbor
-    owned = p.owned_count
     x = p.host("position")
     pid = p.host("pid")
-    count = nl.partner_count.numpy()[:owned]
-    rows, _, entry = entry_index(nl.row_start.numpy()[:owned], count)
-    j = nl.partner_row.numpy()[entry]
-    lower = pid[rows] < pid[j]
-    rows, entry, j = rows[lower], entry[lower], j[lower]
-    n = len(rows)
-    normal = wp.zeros(n, dtype=wp.float64, device=sim.device)
-    tangential = wp.zeros(n, dtype=wp.float64, device=sim.device)
-    if n:
-        wp.launch(sim.kernels.entry_forces, dim=n,
-                  inputs=[wp.array(rows.astype(np.int32), device=sim.device),
-                          wp.array(j.astype(np.int32), device=sim.device),
-                          wp.array(entry.astype(np.int32), device=sim.device), p.position,
-                          p.radius, sim.params, nl.current.history],
-                  outputs=[normal, tangential], device=sim.device)
-    normal, tangential = normal.numpy(), tangential.numpy()
-    touching = normal > 0
-    out = {"a": x[rows[touching]], "b": x[j[touching]], "pid_a": pid[rows[touching]],
-           "pid_b": pid[j[touching]], "normal_force": normal[touching],
-           "shear_force": tangential[touching]}
-    block = nl.current.history.numpy()[entry[touching]]
+    pairs = touching_pairs(sim)
+    a, b = pairs["row"], pairs["partner"]
+    # in a periodic cell: from a's centre in the cell to b's image next to it
+    start, end = x[a], x[b]
+    if sim.periodic:
+        start = sim.cell_positions(x[a])
+        end = start + pairs["branch"]
+    out = {"a": start, "b": end, "pid_a": pid[a], "pid_b": pid[b],
+           "normal_force": pairs["normal_force"], "shear_force": pairs["shear_force"]}
+    block = nl.current.history.numpy()[pairs["entry"]]
     for field in sim.law.history:
         if field.output:
             out[field.output] = np.linalg.norm(block[:, nl.layout[field.name]], axis=1)
@@ -117,7 +106,7 @@ class VtuWriter:
         frame = len(self.frames)
         rank = self.comm.rank
         owned = sim.particles.owned_count
-        x = sim.owned("position").copy()
+        x = sim.cell_positions(sim.owned("position").copy())
         point_data = {
             "radius": sim.owned("radius").copy(), "pid": sim.owned("pid").copy(),
             "rank": np.full(owned, rank, dtype=np.int32),
@@ -125,7 +114,7 @@ class VtuWriter:
             "angular_velocity": sim.owned("angular_velocity").copy(),
             "force": sim.owned("force").copy(), "torque": sim.owned("torque").copy(),
             "coordination_number": sim.owned("contact_number").astype(np.int32),
-            "displacement": x - sim.owned("position_start"),
+            "displacement": sim.owned("position") - sim.owned("position_start"),
         }
         net = contact_network(sim)
         lines = len(net["pid_a"])
@@ -155,8 +144,9 @@ class VtuWriter:
             for name in ("particles", "contacts"):
                 _pvd(self.directory / f"{name}.pvd",
                      [(t, f"{name}_{f:05d}.pvtu") for t, f in self.frames])
-            _pvd(self.directory / "walls.pvd",
-                 [(t, f"walls_{f:05d}.vtu") for t, f in self.frames])
+            box = "cell" if sim.periodic else "walls"
+            _pvd(self.directory / f"{box}.pvd",
+                 [(t, f"{box}_{f:05d}.vtu") for t, f in self.frames])
         else:
             self.frames.append((sim.time, frame))
         self.comm.Barrier()
@@ -169,7 +159,8 @@ class VtuWriter:
                              lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
         quads = np.array([[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6],
                           [0, 1, 3, 2], [4, 5, 7, 6]])
-        meshio.write(self.directory / f"walls_{frame:05d}.vtu",
+        box = "cell" if sim.periodic else "walls"
+        meshio.write(self.directory / f"{box}_{frame:05d}.vtu",
                      meshio.Mesh(corners, [("quad", quads)],
                                  cell_data={"wall": [np.arange(6, dtype=np.int32)],
                                             "normal_stress": [np.asarray(stresses, float)]}),

@@ -229,12 +229,15 @@ class NeighborList:
         grid.nx, grid.ny, grid.nz = (int(v) for v in n)
         return grid
 
-    def build(self, particles: Particles, lower: np.ndarray, upper: np.ndarray, r_max: float):
+    def build(self, particles: Particles, lower: np.ndarray, upper: np.ndarray, r_max: float,
+              positions: wp.array | None = None):
         """Rebuild the half lists of every row in use; grows the scratch on overflow.
 
         ``lower``/``upper`` bound the rows (subdomain plus halo); rows outside are clamped into
-        edge cells, which keeps the search complete.
+        edge cells, which keeps the search complete. ``positions``: where the rows lie, if not
+        their positions (the image positions of a periodic cell, warpdem/cell.py).
         """
+        position = particles.position if positions is None else positions
         total = particles.total_count
         owned = particles.owned_count
         self.reserve(particles.capacity, self.slots)
@@ -246,7 +249,7 @@ class NeighborList:
             # binning is redone after a regrowth, which reallocates the per-row arrays
             self.cell_count.zero_()
             self.cell_cursor.zero_()
-            wp.launch(kernels.count_cells, dim=total, inputs=[particles.position, grid],
+            wp.launch(kernels.count_cells, dim=total, inputs=[position, grid],
                       outputs=[self.cell_of, self.cell_count], device=self.device)
             wp.utils.array_scan(self.cell_count, self.cell_start, inclusive=False)
             wp.launch(kernels.fill_cells, dim=total, inputs=[self.cell_of, self.cell_start],
@@ -256,7 +259,7 @@ class NeighborList:
                 kernels.build_verlet_list,
                 dim=total,
                 inputs=[
-                    particles.position, particles.radius, particles.pid, self.cell_of,
+                    position, particles.radius, particles.pid, self.cell_of,
                     self.cell_start, self.cell_count, self.cell_items, grid, Real(self.skin),
                     owned,
                 ],

@@ -13,9 +13,16 @@ Invariants (docs/design.md, docs/parallel.md):
 - Every step only the FORWARD fields of ghosts are refreshed, along the same send lists in the
   same order (two Sendrecv per decomposed axis).
 
-Cost per step: 2 messages per decomposed axis, 9 floats per ghost. Failure modes: a subdomain
-narrower than W (too many ranks for the sample) is a ConfigError-like ``DecompositionError``
-raised on every rank at the same rebuild.
+Periodic axes (a periodic cell, warpdem/cell.py): the Cartesian communicator is periodic
+there, so the first and last slabs are neighbours (one rank alone is its own neighbour, and
+sends to itself); positions are unwrapped and ownership, migration and the halo use the image
+position x + k L of each row; a ghost sent across a periodic face carries k +- 1 on that
+axis. Every owned row's k is set afresh from its position at each migration.
+
+Cost per step: 2 messages per decomposed (or periodic) axis, 9 floats per ghost. Failure modes:
+a subdomain narrower than W (too many ranks for the sample), or a periodic cell shorter than
+2 W (a sphere would meet two images of one neighbour), is a ConfigError-like
+``DecompositionError`` raised on every rank at the same rebuild.
 """
 
 from dataclasses import dataclass
@@ -24,6 +31,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
+from warpdem.cell import wrap_images
 from warpdem.neighbor.pairs import NeighborList, write_back
 from warpdem.parallel.kernels import pack_halo, unpack_halo
 from warpdem.state import PARTICLE_FIELDS, Particles, Role
@@ -68,12 +76,16 @@ class Domain:
 
     Args:
         comm: communicator of the ranks sharing the sample.
+        periodic: the axes of a periodic cell (all three, or none for walls).
     """
 
-    def __init__(self, comm: MPI.Comm):
+    def __init__(self, comm: MPI.Comm, periodic: bool = False):
         self.comm = comm
         self.dims = grid_dims(comm.size)
-        self.cart = comm.Create_cart(self.dims, periods=[False] * 3, reorder=False)
+        self.periodic_axes = (0, 1, 2) if periodic else ()
+        self._length = np.ones(3)
+        """Cell lengths of the last migration [m] (image positions)."""
+        self.cart = comm.Create_cart(self.dims, periods=[periodic] * 3, reorder=False)
         self.coords = self.cart.Get_coords(comm.rank)
         self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
         self.send_lists: list[tuple[int, int, np.ndarray, int, np.ndarray]] = []
@@ -87,10 +99,23 @@ class Domain:
     def close(self) -> None:
         self.cart.Free()
 
+    def exchanges(self, axis: int) -> bool:
+        """Whether ``axis`` has ghosts and migration (decomposed, or periodic)."""
+        return self.dims[axis] > 1 or axis in self.periodic_axes
+
+    def image_position(self, particles: Particles, rows: slice) -> np.ndarray:
+        """x + k L of rows (the position itself with walls)."""
+        x = particles.host("position", rows)
+        if not self.periodic_axes:
+            return x
+        return x + particles.host("image", rows) * self._length
+
     def owner_coords(self, position: np.ndarray, lower, upper) -> np.ndarray:
-        """Cartesian coordinates of the owner of each position, shape (n, 3)."""
+        """Cartesian coordinates of the owner of each (unwrapped) position, shape (n, 3)."""
         lower = np.asarray(lower)
         length = np.asarray(upper) - lower
+        if self.periodic_axes:
+            position = position + wrap_images(position, lower, upper, self.periodic_axes) * length
         c = np.floor((position - lower) / length * np.asarray(self.dims)).astype(np.int64)
         return np.clip(c, 0, np.asarray(self.dims) - 1)
 
@@ -107,8 +132,16 @@ class Domain:
         return lower + length * coords / dims, lower + length * (coords + 1) / dims
 
     def check_width(self, lower, upper, halo: float) -> None:
-        """Raise DecompositionError on every rank if any subdomain is narrower than ``halo``."""
-        width = (np.asarray(upper) - np.asarray(lower)) / np.asarray(self.dims)
+        """Raise DecompositionError on every rank if any subdomain is narrower than ``halo``
+        or a periodic cell shorter than twice it."""
+        length = np.asarray(upper) - np.asarray(lower)
+        width = length / np.asarray(self.dims)
+        for axis in self.periodic_axes:
+            if length[axis] < 2.0 * halo:
+                raise DecompositionError(
+                    f"the periodic cell is {length[axis]:.3g} m long on axis {'xyz'[axis]}, "
+                    f"shorter than twice the halo {halo:.3g} m (2 R_max + skin): a sphere "
+                    f"would meet two images of one neighbour; use more particles")
         for axis in range(3):
             if self.dims[axis] > 1 and width[axis] < halo:
                 raise DecompositionError(
@@ -119,13 +152,14 @@ class Domain:
     # ---- migration -------------------------------------------------------------------------
 
     def migrate(self, particles: Particles, neighbor: NeighborList, lower, upper) -> None:
-        """Move owned particles that left this subdomain to their owners, with their history.
+        """Move owned particles that left this subdomain to their owners, with their history;
+        in a periodic cell, then give every owned row its image k (x + k L in the cell).
 
         Ghost rows are dropped first (they are rebuilt by ``build_ghosts``).
         """
         particles.ghost_count = 0
-        if self.comm.size == 1:
-            return
+        self._length = np.asarray(upper, dtype=np.float64) - np.asarray(lower, dtype=np.float64)
+        sub_lower, sub_upper = self.bounds(lower, upper)
         for axis in range(3):
             if self.dims[axis] == 1:
                 continue
@@ -133,26 +167,35 @@ class Domain:
             position = particles.host("position", slice(0, owned))
             target = self.owner_coords(position, lower, upper)[:, axis]
             mine = self.coords[axis]
-            go_down = np.nonzero(target < mine)[0]
-            go_up = np.nonzero(target > mine)[0]
+            if axis in self.periodic_axes:
+                # one hop, through the face the row's image position (of the last build)
+                # crossed: across a periodic face the coordinates wrap
+                x = self.image_position(particles, slice(0, owned))[:, axis]
+                centre = 0.5 * (sub_lower[axis] + sub_upper[axis])
+                go_down = np.nonzero((target != mine) & (x < centre))[0]
+                go_up = np.nonzero((target != mine) & (x >= centre))[0]
+            else:
+                go_down = np.nonzero(target < mine)[0]
+                go_up = np.nonzero(target > mine)[0]
             stay = np.nonzero(target == mine)[0]
             lower_rank, upper_rank = self.neighbours[axis]
             packets = {}
-            for rows, rank in ((go_down, lower_rank), (go_up, upper_rank)):
+            for rows, rank, way in ((go_down, lower_rank, "down"), (go_up, upper_rank, "up")):
                 if len(rows) and rank < 0:
                     raise RuntimeError("particle left the box")
-                packets[rank] = self._pack(particles, neighbor, rows)
+                packets[way] = self._pack(particles, neighbor, rows)
             arrived = []
-            for send_rank, recv_rank in ((lower_rank, upper_rank), (upper_rank, lower_rank)):
-                packet = packets.get(send_rank) if send_rank >= 0 else None
+            for way, send_rank, recv_rank in (("down", lower_rank, upper_rank),
+                                              ("up", upper_rank, lower_rank)):
+                packet = packets[way] if send_rank >= 0 else None
                 got = self.cart.sendrecv(
                     packet, dest=send_rank if send_rank >= 0 else MPI.PROC_NULL,
                     source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
                 if got is not None:
                     arrived.append(got)
             self.migrated += len(go_down) + len(go_up)
-            for packet in (packets.get(lower_rank), packets.get(upper_rank)):
-                if packet is not None and len(packet["pid"]):
+            for packet in packets.values():
+                if len(packet["pid"]):
                     loaded = np.abs(packet["history"]).reshape(len(packet["pid"]), -1).max(axis=1)
                     self.migrated_with_history += int(np.count_nonzero(loaded))
             if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
@@ -167,6 +210,10 @@ class Domain:
                 self._unpack(particles, neighbor, packet, start)
                 start += len(packet["pid"])
             particles.owned_count = count
+        if self.periodic_axes:
+            owned = slice(0, particles.owned_count)
+            particles.set_rows("image", wrap_images(particles.host("position", owned), lower,
+                                                    upper, self.periodic_axes))
 
     @staticmethod
     def _pack(particles: Particles, neighbor: NeighborList, rows: np.ndarray) -> dict:
@@ -187,29 +234,32 @@ class Domain:
                      halo: float) -> None:
         """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour,
         with its BORDER fields and its contact-history slots (a ghost's slots hold the history
-        of its pairs with higher-pid particles, which this rank then evaluates too)."""
+        of its pairs with higher-pid particles, which this rank then evaluates too); across a
+        periodic face its image k moves by one cell (+1 sent down, -1 sent up)."""
         self.send_lists = []
         self._refresh_plan = None
         particles.ghost_count = 0
-        if self.comm.size == 1:
-            return
         sub_lower, sub_upper = self.bounds(lower, upper)
+        last = np.asarray(self.dims) - 1
         for axis in range(3):
-            if self.dims[axis] == 1:
+            if not self.exchanges(axis):
                 continue
             lower_rank, upper_rank = self.neighbours[axis]
             total = particles.total_count
-            x = particles.host("position", slice(0, total))[:, axis]
+            x = self.image_position(particles, slice(0, total))[:, axis]
             to_lower = np.nonzero(x < sub_lower[axis] + halo)[0] if lower_rank >= 0 else \
                 np.zeros(0, np.int64)
             to_upper = np.nonzero(x > sub_upper[axis] - halo)[0] if upper_rank >= 0 else \
                 np.zeros(0, np.int64)
-            for rows, dest, source in ((to_lower, lower_rank, upper_rank),
-                                       (to_upper, upper_rank, lower_rank)):
+            crossing = {"down": self.coords[axis] == 0, "up": self.coords[axis] == last[axis]}
+            for rows, dest, source, way in ((to_lower, lower_rank, upper_rank, "down"),
+                                            (to_upper, upper_rank, lower_rank, "up")):
                 packet = None
                 if dest >= 0:
                     packet = {name: particles.host(name)[rows].copy() for name in BORDER_FIELDS}
                     packet["slots"] = neighbor.host_rows(rows)
+                    if crossing[way] and axis in self.periodic_axes:
+                        packet["image"][:, axis] += 1 if way == "down" else -1
                 got = self.cart.sendrecv(packet, dest=dest if dest >= 0 else MPI.PROC_NULL,
                                          source=source if source >= 0 else MPI.PROC_NULL)
                 start = particles.total_count

@@ -1,0 +1,151 @@
+"""The periodic cell (warpdem/cell.py, docs/periodic.md) against closed forms."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from helpers import scene
+from warpdem.walls.servo import AxisControl
+
+Y = 1.0e8
+R = 1.0e-3
+L = 10.0e-3
+CELL = {"lower": [-L / 2] * 3, "upper": [L / 2] * 3, "boundary": "periodic"}
+
+
+def kn(r1, r2, young=Y):
+    # paper eq. 4: k_n = 2 Y R1 R2 / (R1 + R2)
+    return 2.0 * young * r1 * r2 / (r1 + r2)
+
+
+def test_a_pair_through_a_face_gives_the_contact_stress_of_its_closed_form():
+    """Two spheres touching through the x faces: equal and opposite forces k_n u pushing them
+    apart through the face, and sigma_xx = F_n |d| / V, all other components zero."""
+    u = 2.0e-6
+    xa, xb = L / 2 - R + u / 2, -L / 2 + R - u / 2  # 2R - u apart through the face
+    sim = scene([[xa, 0, 0], [xb, 0, 0]], [R, R], **CELL)
+    sim.rebuild()
+    sim.compute_forces()
+    f = sim.owned("force")
+    force = kn(R, R) * u  # eq. 1 with eq. 4
+    # the overlap R1 + R2 - |d| loses ~1e-16 R / u ~ 1e-13 relative
+    assert f[0, 0] == pytest.approx(-force, rel=1e-9)
+    assert f[1, 0] == pytest.approx(force, rel=1e-9)
+    # Love-Weber: sigma = (1/V) f (x) d; the fixed-point unit is 2^-40 of a typical f |d|
+    expected = np.zeros((3, 3))
+    expected[0, 0] = force * (2 * R - u) / L**3
+    assert np.allclose(sim.cell_stress, expected, rtol=1e-9, atol=1e-9 * expected[0, 0])
+    # the servo sees it as six walls: sigma_xx A on both x faces
+    assert sim.walls.stresses(sim.wall_force)[:2] == pytest.approx([expected[0, 0]] * 2)
+
+
+def test_the_same_pair_across_a_face_and_inside_the_cell_evolves_alike():
+    """A sliding, rolling pair placed across the x faces, b crossing the y faces as it slides,
+    and the same pair inside the cell: the same forces and history after 80 steps with a
+    rebuild (a re-wrap of b's image) half-way; the relative difference is the rounding of
+    positions offset by L (~1e-16 L / u ~ 1e-12)."""
+    u = 2.0e-6
+    common = dict(friction_angle_deg=30.0, stiffness_ratio=0.5, rolling_stiffness=0.5)
+    velocities = [[0, 0, 0], [0, 0.02, 0.01]]
+    spins = [[0, 0, 5.0], [0, 0, 0]]
+    y = L / 2 - 2.0e-8  # b reaches the y face after about 20 steps, before the pair opens
+    inside = scene([[-R, y - L / 2, 0], [R - u, y - L / 2, 0]], [R, R], velocities=velocities,
+                   angular_velocities=spins, **CELL, **common)
+    across = scene([[L / 2 - R, y, 0], [-L / 2 + R - u, y, 0]], [R, R], velocities=velocities,
+                   angular_velocities=spins, **CELL, **common)
+    for sim in (inside, across):
+        sim.step(40)
+        sim.rebuild()
+        sim.step(40)
+    assert across.owned("position")[1, 1] > L / 2  # b went through the y face
+    assert across.particles.host("image")[1, 1] == -1  # and was re-wrapped at the rebuild
+    fa, fb = inside.owned("force"), across.owned("force")
+    assert np.linalg.norm(fa[0]) > 0
+    assert np.allclose(fa, fb, rtol=1e-9, atol=1e-9 * np.abs(fa).max())
+    ha = inside.neighbor.history("shear")[0, 0]
+    hb = across.neighbor.history("shear")[0, 0]
+    assert np.linalg.norm(ha) > 0
+    assert np.allclose(ha, hb, rtol=1e-9, atol=1e-9 * np.linalg.norm(ha))
+
+
+def test_an_affine_deformation_of_a_lattice_gives_the_prescribed_strain():
+    """Spheres on a lattice, not touching, at rest, in a cell compressed on z at a true strain
+    rate with no ramp: after N steps L_z = L_0 exp(-rate N dt), every sphere keeps its
+    fractional position, and the velocities stay exactly zero."""
+    grid = np.arange(4) * (L / 4) - L / 2 + L / 8
+    points = np.array([[x, y, z] for x in grid for y in grid for z in grid])
+    sim = scene(points, np.full(len(points), R / 4), **CELL)
+    rate, steps = 2.0e4, 500
+    sim.walls.set_strain_rate(2, rate)
+    start = (sim.owned("position") - sim.walls.lower) / sim.walls.lengths
+    sim.step(steps)
+    assert sim.walls.control[2] == AxisControl.STRAIN_RATE
+    lz = sim.walls.lengths[2]
+    assert np.log(lz / L) == pytest.approx(-rate * steps * sim.dt, rel=1e-12)
+    now = (sim.owned("position") - sim.walls.lower) / sim.walls.lengths
+    # each step remaps x -> lower' + (x - lower) L' / L: the fraction keeps to rounding
+    assert np.abs(now - start).max() < 1e-13
+    assert np.abs(sim.owned("velocity")).max() == 0.0
+    # the deformation rate the contacts see: d ln L / dt of the last step
+    assert sim.cell_rate[2] == pytest.approx(np.expm1(-rate * sim.dt) / sim.dt, rel=1e-9)
+
+
+def test_a_cell_shorter_than_two_halos_is_refused():
+    """A periodic cell shorter than twice the halo (2 R_max + skin) raises the decomposition
+    error: a sphere would meet two images of one neighbour."""
+    from warpdem.parallel.domain import DecompositionError
+
+    short = {"lower": [-1.5 * R] * 3, "upper": [1.5 * R] * 3, "boundary": "periodic"}
+    sim = scene([[0, 0, 0]], [R], **short)
+    with pytest.raises(DecompositionError, match="shorter than twice the halo"):
+        sim.rebuild()
+
+
+@pytest.mark.parametrize("assignment, fragment", [
+    ('sample.boundary="box"', "sample.boundary = 'box': must be 'walls' or 'periodic'"),
+    ('sample.packing_file="x.txt"', "sample.packing_file = 'x.txt': must be empty with "
+                                     "sample.boundary = 'periodic'"),
+    ("servo.max_velocity=0.0", "servo.max_velocity = 0.0: must be a positive speed"),
+])
+def test_bad_periodic_settings_exit_2_with_one_line(tmp_path, assignment, fragment):
+    """Refuse bad periodic settings before anything runs: exit 2, one line, no directory."""
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "warpdem", "triax", "--preset", "tiny", "--set",
+         'sample.boundary="periodic"', "--set", assignment, "--output-dir", str(out)],
+        capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr[-2000:]
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and fragment in lines[0], result.stderr
+    assert not out.exists()
+
+
+def test_vtu_frames_of_a_periodic_cell_draw_the_cell_and_short_chains(tmp_path):
+    """A periodic tiny run writes cell.pvd (no walls.pvd), particles inside the cell, and every
+    contact line no longer than the two radii (a contact through a face runs to the image)."""
+    import meshio
+
+    result = subprocess.run(
+        [sys.executable, "-m", "warpdem", "triax", "--preset", "tiny", "--set",
+         'sample.boundary="periodic"', "--set", "test.axial_strain=0.005", "--set",
+         "output.vtk_interval=100000", "--output-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    vtk = tmp_path / "vtk"
+    assert (vtk / "cell.pvd").exists() and not (vtk / "walls.pvd").exists()
+    last = sorted(vtk.glob("contacts_*_0000.vtu"))[-1]
+    frame = last.name.split("_")[1]
+    cell = meshio.read(vtk / f"cell_{frame}.vtu").points
+    lower, upper = cell.min(axis=0), cell.max(axis=0)
+    particles = meshio.read(vtk / f"particles_{frame}_0000.vtu")
+    r_max = particles.point_data["radius"].max()
+    assert np.all(particles.points >= lower) and np.all(particles.points < upper)
+    net = meshio.read(last)
+    ends = net.points[net.cells_dict["line"]]
+    length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    assert len(length) > 100 and length.max() < 2.0 * r_max
+    # some chains cross a face: their far end lies outside the cell
+    outside = np.any((ends[:, 1] < lower) | (ends[:, 1] > upper), axis=1)
+    assert outside.any()
