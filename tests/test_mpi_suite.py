@@ -103,25 +103,34 @@ def test_vtu_pieces_from_two_ranks_load_in_vtk(tmp_path):
     assert (tmp_path / "vtk" / "particles_00000_0001.vtu").exists()
 
 
-@pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
-def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path, law):
-    """SIGKILL a 2-rank run, resume on 1 and on 3 ranks: results equal an uninterrupted run
-    (Hertz-Mindlin: one kill, resumed on 3 ranks)."""
-    from restart_helpers import TINY, assert_same_results, run_killed
+def assert_kills_resume_exactly(tmp_path, settings: list, kills) -> None:
+    """Run ``settings`` on 2 ranks uninterrupted; then for each (seed, ranks) of ``kills``
+    SIGKILL a 2-rank run at a random moment after its first checkpoint, resume it on
+    ``ranks`` ranks, and require results bit-identical to the uninterrupted run."""
+    from restart_helpers import assert_same_results, run_killed
 
-    tiny = TINY + (HERTZ_TINY if law == "hertz_mindlin" else [])
     clean = tmp_path / "clean"
-    result = launch(2, "-m", "warpdem", "triax", *tiny, "--output-dir", str(clean))
+    result = launch(2, "-m", "warpdem", "triax", *settings, "--output-dir", str(clean))
     assert result.returncode == 0, result.stderr[-2000:]
-    kills = ((3, 1), (4, 3)) if law == "linear" else ((5, 3),)
     for seed, resume_ranks in kills:
         out = tmp_path / f"killed{seed}"
-        command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *tiny,
+        command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *settings,
                    "--output-dir", str(out)]
         assert run_killed(command, out, seed), "finished before the kill"
         result = launch(resume_ranks, "-m", "warpdem", "triax", "--resume", str(out))
         assert result.returncode == 0, result.stderr[-2000:]
         assert_same_results(clean, out)
+
+
+@pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
+def test_kill_on_two_ranks_and_resume_on_one_and_three(tmp_path, law):
+    """SIGKILL a 2-rank run, resume on 1 and on 3 ranks: results equal an uninterrupted run
+    (Hertz-Mindlin: one kill, resumed on 3 ranks)."""
+    from restart_helpers import TINY
+
+    tiny = TINY + (HERTZ_TINY if law == "hertz_mindlin" else [])
+    kills = ((3, 1), (4, 3)) if law == "linear" else ((5, 3),)
+    assert_kills_resume_exactly(tmp_path, tiny, kills)
 
 
 def test_sweep_on_rank_groups_matches_one_rank(tmp_path):
@@ -175,20 +184,11 @@ def test_every_axis_control_is_bit_identical_on_1_to_4_ranks(tmp_path):
 def test_kill_in_a_cyclic_undrained_test_and_resume_on_three(tmp_path):
     """SIGKILL a 2-rank cyclic constant-volume run between reversals, resume on 3 ranks: the
     stage index and the kept volume come back with the checkpoint, results equal a clean run."""
-    from restart_helpers import TINY, assert_same_results, run_killed
+    from restart_helpers import TINY
 
     cyclic = TINY + ["--set", "test.mode=cyclic", "--set", "test.drainage=undrained",
                      "--set", "test.cyclic_amplitude=0.004", "--set", "test.cycles=4"]
-    clean = tmp_path / "clean"
-    result = launch(2, "-m", "warpdem", "triax", *cyclic, "--output-dir", str(clean))
-    assert result.returncode == 0, result.stderr[-2000:]
-    out = tmp_path / "killed"
-    command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *cyclic,
-               "--output-dir", str(out)]
-    assert run_killed(command, out, 7), "finished before the kill"
-    result = launch(3, "-m", "warpdem", "triax", "--resume", str(out))
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert_same_results(clean, out)
+    assert_kills_resume_exactly(tmp_path, cyclic, ((7, 3),))
 
 
 def test_a_reordered_import_gives_the_same_results_on_1_and_3_ranks(tmp_path):
@@ -245,16 +245,6 @@ def test_a_periodic_cell_is_bit_identical_on_1_to_4_ranks(tmp_path):
 def test_kill_in_a_periodic_cell_and_resume_on_three(tmp_path):
     """SIGKILL a 2-rank periodic run, resume on 3 ranks: the cell, its deformation rate and
     its sums come back with the checkpoint; results equal a clean run."""
-    from restart_helpers import TINY, assert_same_results, run_killed
+    from restart_helpers import TINY
 
-    tiny = TINY + PERIODIC
-    clean = tmp_path / "clean"
-    result = launch(2, "-m", "warpdem", "triax", *tiny, "--output-dir", str(clean))
-    assert result.returncode == 0, result.stderr[-2000:]
-    out = tmp_path / "killed"
-    command = [mpiexec(), "-n", "2", sys.executable, "-m", "warpdem", "triax", *tiny,
-               "--output-dir", str(out)]
-    assert run_killed(command, out, 11), "finished before the kill"
-    result = launch(3, "-m", "warpdem", "triax", "--resume", str(out))
-    assert result.returncode == 0, result.stderr[-2000:]
-    assert_same_results(clean, out)
+    assert_kills_resume_exactly(tmp_path, TINY + PERIODIC, ((11, 3),))
