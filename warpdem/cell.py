@@ -12,7 +12,10 @@ contact stress that drives its servo (docs/periodic.md).
       d = (x_b - x_a) + (k_b - k_a) L      (element-wise),
   a function of the two positions and one small integer per axis, so the two rows that
   evaluate a pair across a face, on one rank or two, get the same bits whatever the images
-  of the rows, and a rebuild (a re-wrap) never changes them.
+  of the rows, and a rebuild (a re-wrap) never changes them. A ghost that images a sphere
+  its own rank owns (``Particles.self_row``) therefore needs no list of its own: the owned
+  row's evaluation of each pair is bit for bit the image's, so the partner's share goes to
+  the owned row and each pair is evaluated once on that rank.
 - Velocities are fluctuations about the cell's homogeneous motion. After the cell lengths
   change from L to L', every row is remapped affinely, x <- lower' + (x - lower) L' / L (as
   LAMMPS ``fix deform remap x``); the relative velocity of a pair adds the affine part D d,

@@ -37,8 +37,8 @@ def measure_contacts(sim) -> None:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
         wp.launch(sim.kernels.measure_contacts, dim=p.total_count,
-                  inputs=[nl.visit, p.position, p.image, sim._cell(), p.radius, *lists,
-                          sim.params, history],
+                  inputs=[nl.visit, p.position, p.image, p.self_row, sim._cell(), p.radius,
+                          *lists, sim.params, history],
                   outputs=outputs, device=sim.device)
 
 

@@ -46,6 +46,8 @@ PARTICLE_FIELDS: dict[str, Field] = {
     "radius": Field(Real, "Radius [m]", Role.BORDER | Role.EXCHANGE),
     "image": Field(wp.vec3i, "Periodic image k: the row lies at position + k L [-] "
                    "(warpdem/cell.py; zero with walls)", Role.BORDER),
+    "self_row": Field(wp.int32, "For a ghost that is a periodic image of a sphere this rank "
+                      "owns: that sphere's row; else -1 (warpdem/cell.py)", Role.NONE),
     "mass": Field(Real, "Mass [kg]", Role.EXCHANGE),
     "inertia": Field(Real, "Moment of inertia 2/5 m R^2 [kg m^2]", Role.EXCHANGE),
     "position_ref": Field(Vec3, "Centre at the last neighbour-list build [m]", Role.EXCHANGE),

@@ -124,6 +124,16 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         return pair
 
     @wp.func
+    def receiver(b: int, self_row: wp.array(dtype=wp.int32), cell: Cell) -> int:
+        """The row that takes partner b's share: b, or in a periodic cell the owned row of
+        the sphere of which b is an image on this rank (that image lists no pairs)."""
+        if cell.periodic == 1:
+            owner = self_row[b]
+            if owner >= 0:
+                return owner
+        return b
+
+    @wp.func
     def row_image(a: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> wp.vec3i:
         """Row a's image (read only in a periodic cell)."""
         if cell.periodic == 1:
@@ -134,7 +144,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
     def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
                 radius: wp.array(dtype=Real), image: wp.array(dtype=wp.vec3i),
-                partner_row: wp.array(dtype=wp.int32),
+                self_row: wp.array(dtype=wp.int32), partner_row: wp.array(dtype=wp.int32),
                 row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
                 owned_count: int, params: Params, cell: Cell, wall_lo: Vec3, wall_hi: Vec3,
                 force_resolution: Real, stiffness_resolution: Real,
@@ -155,8 +165,9 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
-                wp.atomic_add(force, b, pair.force)
-                wp.atomic_add(torque, b, pair.torque_b)
+                target = receiver(b, self_row, cell)
+                wp.atomic_add(force, target, pair.force)
+                wp.atomic_add(torque, target, pair.torque_b)
         if a < owned_count:
             # after every pair of a (pairs with lower-pid partners were visited earlier)
             push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi,
@@ -233,7 +244,8 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
 
     @wp.kernel(enable_backward=False, module="unique")
     def measure_contacts(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
-                         image: wp.array(dtype=wp.vec3i), cell: Cell,
+                         image: wp.array(dtype=wp.vec3i), self_row: wp.array(dtype=wp.int32),
+                         cell: Cell,
                          radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                          row_start: wp.array(dtype=wp.int32),
                          partner_count: wp.array(dtype=wp.int32), params: Params,
@@ -249,10 +261,11 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
             b = partner_row[k]
             value = magnitude(a, b, k, position, image, cell, radius, params, history)
             if value > Real(0.0):
+                target = receiver(b, self_row, cell)
                 wp.atomic_add(contact_force_sum, a, value)
-                wp.atomic_add(contact_force_sum, b, value)
+                wp.atomic_add(contact_force_sum, target, value)
                 wp.atomic_add(contact_number, a, 1)
-                wp.atomic_add(contact_number, b, 1)
+                wp.atomic_add(contact_number, target, 1)
 
     @wp.kernel(enable_backward=False, module="unique")
     def measure_pairs(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec3i),
@@ -315,7 +328,8 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
         ]
     return [wp.launch(kernels.scatter, dim=p.total_count,
                       inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                              p.image, *lists, p.owned_count, params, cell, *walls],
+                              p.image, p.self_row, *lists, p.owned_count, params, cell,
+                              *walls],
                       outputs=[history, p.force, p.torque, wall_sum, cell_sum],
                       device=p.device, record_cmd=True)]
 

@@ -78,6 +78,7 @@ def build_verlet_list(
     grid: Grid,
     skin: Real,
     owned_count: int,
+    self_row: wp.array(dtype=wp.int32),
     # outputs
     partner_row: wp.array2d(dtype=wp.int32),
     partner_pid: wp.array2d(dtype=wp.int64),
@@ -88,6 +89,10 @@ def build_verlet_list(
     ``partner_count`` gets the full count even past the scratch width (then nothing past it
     is written), ``demand`` the largest count."""
     i = wp.tid()
+    if self_row[i] >= 0:
+        # an image of a sphere owned here: its pairs are the owned row's (warpdem/cell.py)
+        partner_count[i] = 0
+        return
     slots = partner_row.shape[1]
     x = position[i]
     r = radius[i]

@@ -5,6 +5,9 @@ Invariants:
   |x_j - x_i| < R_i + R_j + skin at build time, in ascending partner pid, if i or j is owned;
   so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
+  A ghost that is a periodic image of a sphere this rank owns (``self_row`` >= 0) lists
+  nothing: the owned row's pairs cover it, and what its partners give it goes to the owned
+  row (warpdem/contact/kernels.py), bit for bit what its own list would give (warpdem/cell.py).
 - Storage: row i's pairs are the entries [start[i], start[i] + count[i]) of flat entry arrays
   (partner row, partner pid, and the contact law's history block: a Warp vector of float64
   per entry, whose layout only the law knows, warpdem/contact/model.py); after a
@@ -261,7 +264,7 @@ class NeighborList:
                 inputs=[
                     position, particles.radius, particles.pid, self.cell_of,
                     self.cell_start, self.cell_count, self.cell_items, grid, Real(self.skin),
-                    owned,
+                    owned, particles.self_row,
                 ],
                 outputs=[self.build_row, self.build_pid, new.count, self.demand],
                 device=self.device,
@@ -295,6 +298,7 @@ class NeighborList:
         self.current, self.spare = new, old
         self.rows = total
         self.visit = wp.array(order, dtype=wp.int32, device=self.device)
+        self._self_row = particles.host("self_row").copy()
         if self.gather:
             self._index_incoming(total)
         self.builds += 1
@@ -305,6 +309,9 @@ class NeighborList:
         ascending in the listing row's pid, and room for per-entry results."""
         used = self.current.used
         partner = self.current.partner_row.numpy()[:used]
+        # an entry with a periodic image of a sphere owned here counts for that sphere
+        target = self._self_row[partner]
+        partner = np.where(target >= 0, target, partner)
         # entries lie in ascending pid of their row, so a stable sort keeps that order
         entry = np.argsort(partner, kind="stable").astype(np.int32)
         count = np.bincount(partner, minlength=total).astype(np.int32)

@@ -235,10 +235,15 @@ class Domain:
         """Create ghost rows: every row within ``halo`` of a face goes to that face's neighbour,
         with its BORDER fields and its contact-history slots (a ghost's slots hold the history
         of its pairs with higher-pid particles, which this rank then evaluates too); across a
-        periodic face its image k moves by one cell (+1 sent down, -1 sent up)."""
+        periodic face its image k moves by one cell (+1 sent down, -1 sent up). A ghost sent
+        to this rank itself (a periodic axis it does not share) is an image of a sphere it
+        owns: its ``self_row`` names that sphere's row (-1 on every other row)."""
         self.send_lists = []
         self._refresh_plan = None
         particles.ghost_count = 0
+        owned = particles.owned_count
+        particles.set_rows("self_row", np.full(owned, -1, dtype=np.int32))
+        me = self.cart.Get_rank()
         sub_lower, sub_upper = self.bounds(lower, upper)
         last = np.asarray(self.dims) - 1
         for axis in range(3):
@@ -269,6 +274,13 @@ class Domain:
                     neighbor.reserve(particles.capacity, neighbor.slots)
                     for name in BORDER_FIELDS:
                         particles.set_rows(name, got[name], start)
+                    images_of = np.full(count, -1, dtype=np.int32)
+                    if source == me:
+                        # rows[q] is the received row q: an owned row, or a ghost whose
+                        # self_row already says which owned sphere it images
+                        known = particles.host("self_row")[rows]
+                        images_of = np.where(rows < owned, rows, known).astype(np.int32)
+                    particles.set_rows("self_row", images_of, start)
                     neighbor.set_host_rows(got["slots"], start)
                     particles.ghost_count += count
                 self.send_lists.append((axis, dest, rows, source,
