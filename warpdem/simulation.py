@@ -336,13 +336,13 @@ class Simulation:
         walls = [Vec3(*lower), Vec3(*upper),
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
         forces = record_force_launches(self.kernels, self.pair_gather, p, nl, self.params,
-                                       self._cell(), walls, self.wall_sum, self.cell_sum)
+                                       self.cell_constants(), walls, self.wall_sum, self.cell_sum)
         integrate = record_integrate(p, self.damping, self._dt, self.status)
         launches = {"forces": forces, "integrate": integrate}
         if self.periodic:
             launches["kinetic"] = wp.launch(
                 periodic_cell.kinetic_stress, dim=p.owned_count,
-                inputs=[p.velocity, p.mass, self._cell()], outputs=[self.cell_sum],
+                inputs=[p.velocity, p.mass, self.cell_constants()], outputs=[self.cell_sum],
                 device=self.device, record_cmd=True)
             zero = Vec3(0.0, 0.0, 0.0)
             launches["remap"] = wp.launch(
@@ -359,7 +359,7 @@ class Simulation:
             return -far, far
         return self.walls.lower, self.walls.upper
 
-    def _cell(self) -> periodic_cell.Cell:
+    def cell_constants(self) -> periodic_cell.Cell:
         """The Cell struct of this step (lengths, deformation rate, resolutions)."""
         return periodic_cell.cell_struct(self.periodic, self.walls.lengths, self.cell_rate,
                                          self.cell_stress_resolution,
@@ -369,7 +369,7 @@ class Simulation:
         forces = self._record()["forces"]
         if self.periodic:
             # the launch that reads the pairs takes the cell of this step
-            forces[0].set_param_by_name("cell", self._cell())
+            forces[0].set_param_by_name("cell", self.cell_constants())
             self.cell_sum.zero_()
         else:
             # the last launch takes the walls (the scatter kernel or the gather pass)
