@@ -242,7 +242,8 @@ class Simulation:
             values[name] = array[rows]
         if self.periodic:
             values["image"] = periodic_cell.wrap_images(position[rows], self.walls.lower,
-                                                        self.walls.upper, (0, 1, 2))
+                                                        self.walls.upper,
+                                                        self.domain.periodic_axes)
         for name, array in values.items():
             p.set_rows(name, array)
         self.neighbor.clear()
@@ -526,7 +527,8 @@ class Simulation:
         """``position`` brought into the periodic cell (unchanged with walls) [m]."""
         if not self.periodic:
             return position
-        return periodic_cell.wrapped(position, self.walls.lower, self.walls.upper, (0, 1, 2))
+        return periodic_cell.wrapped(position, self.walls.lower, self.walls.upper,
+                                     self.domain.periodic_axes)
 
     def gather(self, names: list[str]) -> dict[str, np.ndarray]:
         """Owned fields of all ranks sorted by pid, on every rank."""

@@ -31,7 +31,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
-from warpdem.cell import wrap_images
+from warpdem.cell import wrap_images, wrapped
 from warpdem.neighbor.pairs import NeighborList, write_back
 from warpdem.parallel.kernels import pack_halo, unpack_halo
 from warpdem.state import PARTICLE_FIELDS, Particles, Role
@@ -76,7 +76,7 @@ class Domain:
 
     Args:
         comm: communicator of the ranks sharing the sample.
-        periodic: the axes of a periodic cell (all three, or none for walls).
+        periodic: a periodic cell (all three axes periodic); False: walls.
     """
 
     def __init__(self, comm: MPI.Comm, periodic: bool = False):
@@ -115,7 +115,7 @@ class Domain:
         lower = np.asarray(lower)
         length = np.asarray(upper) - lower
         if self.periodic_axes:
-            position = position + wrap_images(position, lower, upper, self.periodic_axes) * length
+            position = wrapped(position, lower, upper, self.periodic_axes)
         c = np.floor((position - lower) / length * np.asarray(self.dims)).astype(np.int64)
         return np.clip(c, 0, np.asarray(self.dims) - 1)
 
