@@ -33,7 +33,7 @@ from mpi4py import MPI
 
 from warpdem.cell import wrap_images, wrapped
 from warpdem.neighbor.pairs import NeighborList, write_back
-from warpdem.parallel.kernels import pack_halo, unpack_halo
+from warpdem.parallel.kernels import copy_halo, pack_halo, unpack_halo
 from warpdem.state import PARTICLE_FIELDS, Particles, Role
 from warpdem.types import Real
 
@@ -54,11 +54,14 @@ def grid_dims(size: int) -> list[int]:
 
 @dataclass
 class HaloLink:
-    """One direction of one axis of the ghost refresh: recorded launches, buffers, host views."""
+    """One direction of one axis of the ghost refresh: recorded launches, buffers, host views;
+    a link from this rank to itself has only ``copy``."""
 
     dest: int
     source: int
     tag: int
+    copy: object
+    """Recorded row-to-row launch of a link from this rank to itself, or None."""
     pack: object
     """Recorded pack launch, or None when nothing is sent."""
     send: wp.array
@@ -287,26 +290,33 @@ class Domain:
                                         np.arange(start, start + count)))
 
     def _record_refresh(self, particles: Particles) -> list:
-        """Per axis, per direction: recorded pack/unpack launches, their buffers and host views
-        (made once per build)."""
+        """Per axis, per direction: recorded pack/unpack launches, their buffers and host views,
+        or for a link from this rank to itself one recorded copy (made once per build)."""
         device = particles.device
+        me = self.cart.Get_rank()
+        forward = [particles.position, particles.velocity, particles.angular_velocity]
         plan: dict[int, list[HaloLink]] = {}
         for axis, dest, rows, source, recv_rows in self.send_lists:
+            index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32, device=device)
+            first = int(recv_rows[0]) if len(recv_rows) else 0
+            # rows of one entry travel one way (down, then up, per axis): tag = that way
+            tag = len(plan.get(axis, []))
+            if dest == me and source == me:
+                copy = wp.launch(copy_halo, dim=len(rows), inputs=[index, first],
+                                 outputs=forward, device=device, record_cmd=True)
+                plan.setdefault(axis, []).append(HaloLink(
+                    dest=dest, source=source, tag=tag, copy=copy if len(rows) else None,
+                    pack=None, send=None, index=index, unpack=None, recv=None,
+                    send_host=None, recv_host=None))
+                continue
             send = wp.zeros((len(rows), 9), dtype=Real, device=device)
             recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
-            index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32, device=device)
-            pack = wp.launch(pack_halo, dim=len(rows),
-                             inputs=[index, particles.position, particles.velocity,
-                                     particles.angular_velocity],
+            pack = wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
                              outputs=[send], device=device, record_cmd=True)
-            first = int(recv_rows[0]) if len(recv_rows) else 0
             unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
-                               outputs=[particles.position, particles.velocity,
-                                        particles.angular_velocity],
-                               device=device, record_cmd=True)
-            # rows of one entry travel one way (down, then up, per axis): tag = that way
+                               outputs=forward, device=device, record_cmd=True)
             plan.setdefault(axis, []).append(HaloLink(
-                dest=dest, source=source, tag=len(plan.get(axis, [])),
+                dest=dest, source=source, tag=tag, copy=None,
                 pack=pack if len(rows) else None, send=send, index=index,
                 unpack=unpack if len(recv_rows) else None, recv=recv,
                 send_host=send.numpy(), recv_host=recv.numpy()))
@@ -315,20 +325,25 @@ class Domain:
     def refresh_ghosts(self, particles: Particles) -> None:
         """Copy the FORWARD fields of every ghost from its owner (same order as the build): per
         axis, pack kernels, both directions' messages (9 floats per row) in flight together,
-        then unpack kernels; the next axis forwards what this one received."""
+        then unpack kernels; the next axis forwards what this one received. A link from this
+        rank to itself is a row-to-row copy, no message (the same values arrive)."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
         for links in self._refresh_plan:
+            messages = [link for link in links if link.send is not None]
             requests = [self.cart.Irecv(link.recv_host, source=link.source, tag=link.tag)
-                        for link in links if link.source >= 0]
+                        for link in messages if link.source >= 0]
             for link in links:
+                if link.copy is not None:
+                    link.copy.launch()
+            for link in messages:
                 if link.pack is not None:
                     link.pack.launch()
                 if link.dest >= 0:
                     host = link.send_host if link.send.device.is_cpu else link.send.numpy()
                     requests.append(self.cart.Isend(host, dest=link.dest, tag=link.tag))
             MPI.Request.Waitall(requests)
-            for link in links:
+            for link in messages:
                 if link.unpack is not None:
                     write_back(link.recv, link.recv_host)
                     link.unpack.launch()

@@ -1,5 +1,6 @@
-"""Halo pack/unpack kernels: the FORWARD fields (position, velocity, angular velocity) of a list
-of rows to and from one contiguous float64 buffer of 9 values per row."""
+"""Halo kernels: pack/unpack the FORWARD fields (position, velocity, angular velocity) of a list
+of rows to and from one contiguous float64 buffer of 9 values per row, or copy them row to row
+for ghosts a rank sends to itself."""
 
 import warp as wp
 
@@ -40,3 +41,22 @@ def unpack_halo(
     position[i] = Vec3(buffer[q, 0], buffer[q, 1], buffer[q, 2])
     velocity[i] = Vec3(buffer[q, 3], buffer[q, 4], buffer[q, 5])
     angular_velocity[i] = Vec3(buffer[q, 6], buffer[q, 7], buffer[q, 8])
+
+
+@wp.kernel(enable_backward=False)
+def copy_halo(
+    rows: wp.array(dtype=wp.int32),
+    first_row: int,
+    # outputs
+    position: wp.array(dtype=Vec3),
+    velocity: wp.array(dtype=Vec3),
+    angular_velocity: wp.array(dtype=Vec3),
+):
+    """A rank's ghosts of its own rows (a periodic axis it does not share): row
+    ``first_row + q`` takes the FORWARD fields of ``rows[q]``, with no buffer or message."""
+    q = wp.tid()
+    i = rows[q]
+    j = first_row + q
+    position[j] = position[i]
+    velocity[j] = velocity[i]
+    angular_velocity[j] = angular_velocity[i]
