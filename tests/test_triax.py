@@ -57,6 +57,21 @@ def test_compression_writes_documented_files(compression):
     assert "peak friction angle" in result.stdout
 
 
+def test_the_contact_stress_of_the_consolidated_sample_equals_the_wall_stress(compression):
+    """Love-Weber over every contact (sphere-sphere: force on the partner times the branch
+    vector; sphere-wall: force on the wall times the centre's distance to the wall plane)
+    equals the wall stress in static equilibrium (sum over spheres of (x_c - x_p) (x) f_c =
+    sum over wall contacts of x_c (x) f_c when every sphere's forces balance). The residual is
+    the spheres' net forces (unbalanced force below servo.unbalanced_limit = 0.05 of the mean
+    contact force at the end of consolidation), measured 0.01-0.3 % on this sample: 1 %. The
+    sphere-sphere contacts alone carry about 2 r / L = 14 % less here."""
+    out, _ = compression
+    summary = json.loads((out / "summary.json").read_text())
+    walls = np.array(summary["stress_initial"])
+    contacts = np.array(summary["contact_stress_initial"])
+    assert np.all(np.abs(contacts - walls) < 0.01 * walls), (contacts, walls)
+
+
 def test_servo_holds_lateral_stress_and_sample_contracts_then_dilates(compression):
     """Hold sigma_xx, sigma_yy near sigma_r in shear; contract first, then dilate."""
     out, _ = compression

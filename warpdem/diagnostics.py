@@ -121,13 +121,25 @@ def touching_pairs(sim) -> dict:
 
 
 def contact_stress(sim) -> np.ndarray:
-    """sigma_ii = (1/V) sum over sphere-sphere contacts of f_b,i d_i [Pa] (compression
-    positive), V the box or cell volume: the Love-Weber stress of the contacts alone, without
-    the walls' contacts or the kinetic part (collective; math.fsum, so the same on any rank
-    count)."""
+    """sigma_ii = (1/V) sum over contacts of f_i l_i [Pa] (compression positive), V the box or
+    cell volume: the Love-Weber stress of the contacts without the kinetic part. A
+    sphere-sphere contact counts the force on the partner times the branch vector to it; a
+    sphere-wall contact the force on the wall times the distance from the centre to the wall
+    plane, so that in static equilibrium the sum equals the walls' stress (collective;
+    math.fsum, so the same on any rank count)."""
     pairs = touching_pairs(sim)
-    terms = pairs["force"] * pairs["branch"]
-    # every pair once over the ranks; a correctly rounded sum does not depend on their order
-    total = np.concatenate(sim.comm.allgather(terms))
+    terms = [pairs["force"] * pairs["branch"]]
+    if not sim.periodic:
+        p = sim.particles
+        owned = p.owned_count
+        wall_terms = wp.zeros(owned, dtype=Vec3, device=sim.device)
+        if owned:
+            wp.launch(sim.kernels.wall_branch_forces, dim=owned,
+                      inputs=[p.position, p.radius, sim.params, Vec3(*sim.walls.lower),
+                              Vec3(*sim.walls.upper)],
+                      outputs=[wall_terms], device=sim.device)
+        terms.append(wall_terms.numpy())
+    # every contact once over the ranks; a correctly rounded sum does not depend on their order
+    total = np.concatenate(sim.comm.allgather(np.concatenate(terms)))
     volume = float(np.prod(sim.walls.lengths))
     return np.array([math.fsum(total[:, axis]) for axis in range(3)]) / volume

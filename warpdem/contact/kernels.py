@@ -47,6 +47,7 @@ class LawKernels:
     measure_contacts: wp.Kernel
     measure_pairs: wp.Kernel
     entry_forces: wp.Kernel
+    wall_branch_forces: wp.Kernel
 
 
 _BUILT: dict[str, LawKernels] = {}
@@ -57,6 +58,22 @@ def kernels_for(law: ContactLaw) -> LawKernels:
     if law.name not in _BUILT:
         _BUILT[law.name] = _build(law)
     return _BUILT[law.name]
+
+
+@wp.func
+def wall_side(w: int) -> Real:
+    """+1 for the lower wall of an axis (walls 0, 2, 4: normal +axis), -1 for the upper."""
+    if w % 2 == 0:
+        return Real(1.0)
+    return Real(-1.0)
+
+
+@wp.func
+def wall_plane(w: int, wall_lo: Vec3, wall_hi: Vec3) -> Real:
+    """Coordinate [m] of wall w = 0..5 (x-, x+, y-, y+, z-, z+) on its axis."""
+    if w % 2 == 0:
+        return wall_lo[w // 2]
+    return wall_hi[w // 2]
 
 
 def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel)
@@ -72,26 +89,39 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         planes, the law's wall force) on a sphere; adds each wall's force, stiffness and
         contact count to the fixed-point sums (integer adds: exact and order-free)."""
         out = force
-        for axis in range(3):
-            for side_index in range(2):
-                wall = wall_lo[axis]
-                side = Real(1.0)
-                if side_index == 1:
-                    wall = wall_hi[axis]
-                    side = Real(-1.0)
-                u = wall_overlap(x[axis], r, wall, side)
-                if u > Real(0.0):
-                    contact = wall_law(r, u, params)
-                    fw = contact[0]
-                    push = Vec3(Real(0.0), Real(0.0), Real(0.0))
-                    push[axis] = side * fw
-                    out = out + push
-                    w = 2 * axis + side_index
-                    wp.atomic_add(wall_sum, w, wp.int64(wp.round(fw / force_resolution)))
-                    wp.atomic_add(wall_sum, 6 + w,
-                                  wp.int64(wp.round(contact[1] / stiffness_resolution)))
-                    wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
+        for w in range(6):
+            axis = w // 2
+            side = wall_side(w)
+            u = wall_overlap(x[axis], r, wall_plane(w, wall_lo, wall_hi), side)
+            if u > Real(0.0):
+                contact = wall_law(r, u, params)
+                fw = contact[0]
+                push = Vec3(Real(0.0), Real(0.0), Real(0.0))
+                push[axis] = side * fw
+                out = out + push
+                wp.atomic_add(wall_sum, w, wp.int64(wp.round(fw / force_resolution)))
+                wp.atomic_add(wall_sum, 6 + w,
+                              wp.int64(wp.round(contact[1] / stiffness_resolution)))
+                wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
         return out
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def wall_branch_forces(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                           params: Params, wall_lo: Vec3, wall_hi: Vec3,
+                           out: wp.array(dtype=Vec3)):
+        """Per row, the sum over its wall contacts of the force on the wall times the
+        distance from the centre to the wall plane, on the wall's axis [N m]: the
+        sphere-wall contacts' part of the Love-Weber stress (warpdem/diagnostics.py)."""
+        i = wp.tid()
+        x = position[i]
+        r = radius[i]
+        total = Vec3(Real(0.0), Real(0.0), Real(0.0))
+        for w in range(6):
+            axis = w // 2
+            u = wall_overlap(x[axis], r, wall_plane(w, wall_lo, wall_hi), wall_side(w))
+            if u > Real(0.0):
+                total[axis] = total[axis] + wall_law(r, u, params)[0] * (r - u)
+        out[i] = total
 
     @wp.func
     def branch(a: int, b: int, position: wp.array(dtype=Vec3),
@@ -300,7 +330,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
             force_b[i] = c.normal * wp.normalize(d) + c.tangential
 
     return LawKernels(scatter, pair_forces, gather_forces, measure_contacts, measure_pairs,
-                      entry_forces)
+                      entry_forces, wall_branch_forces)
 
 
 def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell: Cell,
