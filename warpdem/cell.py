@@ -105,13 +105,10 @@ def add_pair_stress(cell: Cell, force_b: Vec3, d: Vec3, normal_force: Real, over
     wp.atomic_add(sums, 9, wp.int64(1))
 
 
-@wp.kernel(enable_backward=False)
-def kinetic_stress(velocity: wp.array(dtype=Vec3), mass: wp.array(dtype=Real), cell: Cell,
-                   sums: wp.array(dtype=wp.int64)):
-    """m v (x) v of the owned rows into sums[10:16] (fixed point, order-free)."""
-    i = wp.tid()
-    v = velocity[i]
-    m = mass[i]
+@wp.func
+def add_kinetic_stress(cell: Cell, m: Real, v: Vec3, sums: wp.array(dtype=wp.int64)):
+    """One owned sphere's m v (x) v into sums[10:16] (fixed point, order-free); called by the
+    leapfrog kernel (warpdem/integrate/kernels.py) with the new velocity."""
     res = cell.stress_resolution
     add_fixed(sums, 10, m * v[0] * v[0], res)
     add_fixed(sums, 11, m * v[1] * v[1], res)

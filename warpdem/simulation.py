@@ -338,13 +338,10 @@ class Simulation:
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
         forces = record_force_launches(self.kernels, self.pair_gather, p, nl, self.params,
                                        self.cell_constants(), walls, self.wall_sum, self.cell_sum)
-        integrate = record_integrate(p, self.damping, self._dt, self.status)
+        integrate = record_integrate(p, self.damping, self._dt, self.status,
+                                     self.cell_constants(), self.cell_sum)
         launches = {"forces": forces, "integrate": integrate}
         if self.periodic:
-            launches["kinetic"] = wp.launch(
-                periodic_cell.kinetic_stress, dim=p.owned_count,
-                inputs=[p.velocity, p.mass, self.cell_constants()], outputs=[self.cell_sum],
-                device=self.device, record_cmd=True)
             zero = Vec3(0.0, 0.0, 0.0)
             launches["remap"] = wp.launch(
                 periodic_cell.remap_affine, dim=p.total_count,
@@ -419,8 +416,6 @@ class Simulation:
         self.status.zero_()
         launches = self._record()
         launches["integrate"].launch()
-        if self.periodic:
-            launches["kinetic"].launch()
         status = self.status.numpy()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 

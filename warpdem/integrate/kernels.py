@@ -6,6 +6,7 @@ build [m^2], [1] 1 when a non-finite position or velocity was produced.
 
 import warp as wp
 
+from warpdem.cell import Cell, add_kinetic_stress
 from warpdem.contact.laws import true_sign
 from warpdem.types import Real, Vec3
 
@@ -29,12 +30,15 @@ def integrate_leapfrog(
     position_ref: wp.array(dtype=Vec3),
     damping: Real,
     dt: Real,
+    cell: Cell,
     # outputs
     position: wp.array(dtype=Vec3),
     velocity: wp.array(dtype=Vec3),
     angular_velocity: wp.array(dtype=Vec3),
     status: wp.array(dtype=Real),
+    cell_sum: wp.array(dtype=wp.int64),
 ):
+    """One leapfrog step of an owned row; in a periodic cell also its kinetic stress sums."""
     i = wp.tid()
     v = velocity[i]
     w = angular_velocity[i]
@@ -46,6 +50,8 @@ def integrate_leapfrog(
     velocity[i] = v
     angular_velocity[i] = w
     position[i] = x
+    if cell.periodic == 1:
+        add_kinetic_stress(cell, mass[i], v, cell_sum)
     d = x - position_ref[i]
     wp.atomic_max(status, 0, wp.dot(d, d))
     check = wp.dot(x, x) + wp.dot(v, v) + wp.dot(w, w)
@@ -68,11 +74,13 @@ def scale_radii(
     inertia[i] = inertia[i] * factor * factor * factor * factor * factor
 
 
-def record_integrate(p, damping: float, dt: float, status: wp.array):
+def record_integrate(p, damping: float, dt: float, status: wp.array, cell: Cell,
+                     cell_sum: wp.array):
     """The recorded leapfrog launch over the owned rows of the particles ``p``; ``status``
-    receives the largest squared displacement and the non-finite flag."""
+    receives the largest squared displacement and the non-finite flag, ``cell_sum`` the kinetic
+    sums in a periodic ``cell`` (its flag and stress resolution are read)."""
     return wp.launch(integrate_leapfrog, dim=p.owned_count,
                      inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping),
-                             Real(dt)],
-                     outputs=[p.position, p.velocity, p.angular_velocity, status],
+                             Real(dt), cell],
+                     outputs=[p.position, p.velocity, p.angular_velocity, status, cell_sum],
                      device=p.device, record_cmd=True)

@@ -14,12 +14,14 @@ Invariants (docs/design.md, docs/parallel.md):
   same order (two Sendrecv per decomposed axis).
 
 Periodic axes (a periodic cell, warpdem/cell.py): the Cartesian communicator is periodic
-there, so the first and last slabs are neighbours (one rank alone is its own neighbour, and
-sends to itself); positions are unwrapped and ownership, migration and the halo use the image
-position x + k L of each row; a ghost sent across a periodic face carries k +- 1 on that
-axis. Every owned row's k is set afresh from its position at each migration.
+there, so the first and last slabs are neighbours (one rank alone is its own neighbour: its
+ghosts there are images of its own rows, refreshed by a row-to-row copy); positions are
+unwrapped and ownership, migration and the halo use the image position x + k L of each row;
+a ghost sent across a periodic face carries k +- 1 on that axis. Every owned row's k is set
+afresh from its position at each migration.
 
-Cost per step: 2 messages per decomposed (or periodic) axis, 9 floats per ghost. Failure modes:
+Cost per step: 2 messages per decomposed axis, 9 floats per ghost (none on a periodic axis a
+rank does not share: a copy of 9 floats per image). Failure modes:
 a subdomain narrower than W (too many ranks for the sample), or a periodic cell shorter than
 2 W (a sphere would meet two images of one neighbour), is a ConfigError-like
 ``DecompositionError`` raised on every rank at the same rebuild.
