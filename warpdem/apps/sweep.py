@@ -19,6 +19,7 @@ import itertools
 import json
 import logging
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -149,6 +150,19 @@ class TestRunner:
         return summary
 
 
+IDLE_POLL_S = 0.05
+"""How often a rank that waits for other groups checks whether they are done [s]."""
+
+
+def wait_for_all(comm) -> None:
+    """A barrier that sleeps while it waits (collective): a group that ends its tests before
+    the others would otherwise spin a core in the blocking collective (MPICH polls), taking
+    it from the groups still running."""
+    request = comm.Ibarrier()
+    while not request.Test():
+        time.sleep(IDLE_POLL_S)
+
+
 def group_runner(comm, size: int) -> "TestRunner":
     """A TestRunner on this rank's group of ``size`` ranks (collective; the caller frees
     ``runner.comm`` when done)."""
@@ -187,6 +201,7 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
         rows.append({"name": test["name"], **test["values"], **summary})
     if own:
         group.Free()
+    wait_for_all(comm)
     every = comm.allgather(rows if (comm.rank % size) == 0 else [])
     merged = {row["name"]: row for part in every for row in part}
     comm.Barrier()
