@@ -62,8 +62,9 @@ def test_the_contact_stress_of_the_consolidated_sample_equals_the_wall_stress(co
     vector; sphere-wall: force on the wall times the centre's distance to the wall plane)
     equals the wall stress in static equilibrium (sum over spheres of (x_c - x_p) (x) f_c =
     sum over wall contacts of x_c (x) f_c when every sphere's forces balance). The residual is
-    the spheres' net forces (unbalanced force below servo.unbalanced_limit = 0.05 of the mean
-    contact force at the end of consolidation), measured 0.01-0.3 % on this sample: 1 %. The
+    the spheres' net forces (unbalanced force below the tiny preset's servo.unbalanced_limit =
+    0.02 of the mean contact force at the end of consolidation), measured 0.01-0.3 % on this
+    sample: 1 %. The
     sphere-sphere contacts alone carry about 2 r / L = 14 % less here."""
     out, _ = compression
     summary = json.loads((out / "summary.json").read_text())

@@ -66,14 +66,15 @@ class HaloLink:
     """Recorded row-to-row launch of a link from this rank to itself, or None."""
     pack: object
     """Recorded pack launch, or None when nothing is sent."""
-    send: wp.array
+    send: wp.array | None
+    """Message buffer (None on a link to this rank itself), likewise recv and the host views."""
     index: wp.array
-    """Rows packed (kept alive for the recorded launch)."""
+    """Rows packed or copied (kept alive for the recorded launch)."""
     unpack: object
     """Recorded unpack launch, or None when nothing is received."""
-    recv: wp.array
-    send_host: np.ndarray
-    recv_host: np.ndarray
+    recv: wp.array | None
+    send_host: np.ndarray | None
+    recv_host: np.ndarray | None
 
 
 class Domain:
