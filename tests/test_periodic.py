@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from helpers import scene
+from warpdem.diagnostics import touching_pairs
 from warpdem.walls.servo import AxisControl
 
 Y = 1.0e8
@@ -149,3 +150,44 @@ def test_vtu_frames_of_a_periodic_cell_draw_the_cell_and_short_chains(tmp_path):
     # some chains cross a face: their far end lies outside the cell
     outside = np.any((ends[:, 1] < lower) | (ends[:, 1] > upper), axis=1)
     assert outside.any()
+
+
+def love_weber(sim) -> np.ndarray:
+    """(1/V) sum over touching pairs of the symmetric part of f_b (x) d, pair by pair
+    (warpdem/diagnostics.py's touching pairs: each pair's force from the law, its branch
+    vector to the partner's image)."""
+    pairs = touching_pairs(sim)
+    moment = pairs["force"][:, :, None] * pairs["branch"][:, None, :]
+    return 0.5 * (moment.sum(axis=0) + moment.sum(axis=0).T) / float(np.prod(sim.walls.lengths))
+
+
+def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
+    """The cell sums take the contact stress as sum F_i (x) (x_i - c) over spheres plus
+    f_b (x) (k_b - k_a) L over the pairs through a face (warpdem/cell.py); on a jittered
+    lattice packed through every face, with some spheres stored one cell length away
+    (unwrapped, k != 0 on owned rows), that equals the pair-by-pair sum of f_b (x) d. Forces
+    alone (``compute_forces``) and after one step (contacts at the step's start plus the
+    kinetic m v (x) v); the fixed-point unit is 2^-40 of a typical f |d|, the float sums
+    round at 1e-16 of |F_i| L: 1e-9 of the stress is far above both."""
+    rng = np.random.default_rng(3)
+    n = 5
+    spacing = L / n
+    grid = (np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
+            + 0.5) * spacing - L / 2
+    positions = grid + rng.normal(0.0, 0.02 * spacing, grid.shape)
+    moved = rng.random(len(positions)) < 0.2
+    positions[moved] += L * rng.choice([-1.0, 1.0], size=(moved.sum(), 3))
+    radii = 0.5 * spacing * rng.uniform(1.01, 1.06, len(positions))
+    sim = scene(positions, radii, **CELL, friction_angle_deg=30.0, stiffness_ratio=0.5)
+    sim.rebuild()
+    sim.compute_forces()
+    expected = love_weber(sim)
+    assert np.count_nonzero(np.diag(expected)) == 3
+    scale = np.abs(expected).max()
+    assert np.allclose(sim.cell_stress, expected, rtol=0.0, atol=1e-9 * scale)
+    sim.step(1)
+    v = sim.owned("velocity")
+    kinetic = (sim.owned("mass")[:, None, None] * v[:, :, None] * v[:, None, :]).sum(axis=0)
+    assert np.abs(kinetic).max() > 0.0
+    total = expected + kinetic / float(np.prod(sim.walls.lengths))
+    assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)

@@ -22,11 +22,22 @@ contact stress that drives its servo (docs/periodic.md).
   D = (L' / L - 1) / dt per axis (the velocity gradient term of YADE's Cell). So the damping
   acts on the fluctuations only, and a cell at rest on its own lattice has zero velocities.
 - Stress (compression positive): sigma = (1/V) (sum over contacts of f_b (x) d + sum over
-  spheres of m v (x) v), f_b the force on b. Each pair is counted once, in the owned row of its
-  lower-pid sphere; the sums are int64 fixed point (exact and order-free, like the wall sums),
-  so the servo is bit-identical on any rank count. The servo reads the cell as six walls with
-  force sigma_ii A_i and stiffness 2 K_i A_i / L_i, K_i = (1/V) sum k_n d_i^4 / |d|^2
-  (dsigma_ii / deps_ii of an affine strain, k_n = F_n / u the secant normal stiffness).
+  spheres of m v (x) v), f_b the force on b. Since x_b - x_a is the difference of the stored
+  positions (an image ghost has its sphere's position) and each pair puts f_b on b and -f_b on
+  a, the contact sum equals
+      sum over spheres of F_i (x) (x_i - c)  +  sum over pairs with k_a != k_b of
+                                                        f_b (x) (k_b - k_a) L
+  with F_i the total contact force on sphere i and c the cell's lower corner (the sum of the
+  F_i is zero, so c only keeps the terms small). The first sum is taken per owned sphere by
+  the leapfrog kernel (it reads F_i and x_i anyway), the second by the owned row of the pair's
+  lower-pid sphere in the force kernel (the pairs through a face: a few percent), which also
+  sums the stiffness terms; a per-pair stress sum cost the force kernel about 0.3 ms per step
+  on 10,000 spheres (docs/performance.md). Only contact forces may enter F_i: the cell has no
+  walls and no body force. All sums are int64 fixed point (exact and order-free, like the
+  wall sums), so the servo is bit-identical on any rank count. The servo reads the cell as
+  six walls with force sigma_ii A_i and stiffness 2 K_i A_i / L_i,
+  K_i = (1/V) sum k_n d_i^4 / |d|^2 (dsigma_ii / deps_ii of an affine strain, k_n = F_n / u
+  the secant normal stiffness).
 """
 
 import numpy as np
@@ -38,9 +49,11 @@ BOUNDARIES = ("walls", "periodic")
 
 CELL_SUM_SIZE = 16
 """int64 cell sums: 0-5 contact stress sum f (x) d (xx, yy, zz, xy, xz, yz) [N m], 6-8
-stiffness sums per axis [N m], 9 touching pairs, 10-15 kinetic m v (x) v [N m]."""
+stiffness sums per axis [N m], 9 touching pairs, 10-15 kinetic m v (x) v [N m]; fixed point,
+the units in ``Cell``."""
 CELL_FIXED_POINT_BITS = 40
-TENSOR_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
+"""Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
 FAR_WALL = 1e30
 """Wall position [m] handed to the force kernels in a periodic cell: no sphere reaches it."""
 
@@ -51,79 +64,110 @@ class Cell:
 
     periodic: int
     """1: periodic cell (images, affine velocity, stress sums); 0: walls."""
-    length: Vec3
-    """Cell lengths L [m]."""
-    rate: Vec3
-    """Deformation rate D per axis [1/s] (positive: the cell lengthens)."""
-    stress_resolution: Real
-    """Fixed-point unit of the stress sums [N m]."""
-    stiffness_resolution: Real
-    """Fixed-point unit of the stiffness sums [N m]."""
+    motion: wp.array(dtype=Vec3)
+    """[0] the cell lengths L [m], [1] the deformation rate D per axis [1/s] (positive: the
+    cell lengthens), [2] the lower corner c [m]: an array, so a step's values reach the
+    kernels without re-packing."""
+    stress_units: Real
+    """Fixed-point units per N m of the stress sums (1 / their resolution)."""
+    stiffness_units: Real
+    """Fixed-point units per N m of the stiffness sums (1 / their resolution)."""
 
 
-def cell_struct(periodic: bool, length, rate, stress_resolution: float,
+def cell_struct(periodic: bool, motion: wp.array, stress_resolution: float,
                 stiffness_resolution: float) -> Cell:
+    """The Cell of a run: ``motion`` the (3,) Vec3 array of lengths, rate and corner; the
+    resolutions are the fixed-point units [N m] (0 before a sample is loaded: no sums then)."""
     cell = Cell()
     cell.periodic = 1 if periodic else 0
-    cell.length = Vec3(*[float(v) for v in length])
-    cell.rate = Vec3(*[float(v) for v in rate])
-    cell.stress_resolution = float(stress_resolution)
-    cell.stiffness_resolution = float(stiffness_resolution)
+    cell.motion = motion
+    cell.stress_units = 1.0 / stress_resolution if stress_resolution > 0.0 else 0.0
+    cell.stiffness_units = 1.0 / stiffness_resolution if stiffness_resolution > 0.0 else 0.0
     return cell
 
 
 @wp.func
-def image_shift(image_a: wp.vec3i, image_b: wp.vec3i, length: Vec3) -> Vec3:
-    """(k_b - k_a) L [m]: the offset of b's image from b as seen from a."""
+def image_offset(image_a: wp.vec3i, image_b: wp.vec3i, length: Vec3) -> Vec3:
+    """(k_b - k_a) L [m]: the offset of b's image from b as seen from a (zero, and not
+    computed, when the images agree: the common case)."""
+    if image_a[0] == image_b[0] and image_a[1] == image_b[1] and image_a[2] == image_b[2]:
+        return Vec3(Real(0.0), Real(0.0), Real(0.0))
     return Vec3(Real(image_b[0] - image_a[0]) * length[0],
                 Real(image_b[1] - image_a[1]) * length[1],
                 Real(image_b[2] - image_a[2]) * length[2])
 
 
 @wp.func
-def add_fixed(sums: wp.array(dtype=wp.int64), index: int, value: Real, resolution: Real):
-    wp.atomic_add(sums, index, wp.int64(wp.round(value / resolution)))
+def add_fixed(sums: wp.array(dtype=wp.int64), index: int, value: Real, units: Real):
+    """sums[index] += value in fixed point, truncated toward zero (one conversion
+    instruction; the same bits wherever it runs)."""
+    wp.atomic_add(sums, index, wp.int64(value * units))
 
 
 @wp.func
-def add_pair_stress(cell: Cell, force_b: Vec3, d: Vec3, normal_force: Real, overlap: Real,
-                    sums: wp.array(dtype=wp.int64)):
-    """One touching pair's share of the cell sums (see the module notes)."""
-    res = cell.stress_resolution
-    add_fixed(sums, 0, force_b[0] * d[0], res)
-    add_fixed(sums, 1, force_b[1] * d[1], res)
-    add_fixed(sums, 2, force_b[2] * d[2], res)
-    add_fixed(sums, 3, Real(0.5) * (force_b[0] * d[1] + force_b[1] * d[0]), res)
-    add_fixed(sums, 4, Real(0.5) * (force_b[0] * d[2] + force_b[2] * d[0]), res)
-    add_fixed(sums, 5, Real(0.5) * (force_b[1] * d[2] + force_b[2] * d[1]), res)
-    kn = normal_force / overlap
-    length2 = wp.dot(d, d)
+def add_moment(cell: Cell, force: Vec3, arm: Vec3, sums: wp.array(dtype=wp.int64)):
+    """The symmetric part of force (x) arm [N m] into the stress sums 0-5."""
+    units = cell.stress_units
+    add_fixed(sums, 0, force[0] * arm[0], units)
+    add_fixed(sums, 1, force[1] * arm[1], units)
+    add_fixed(sums, 2, force[2] * arm[2], units)
+    add_fixed(sums, 3, Real(0.5) * (force[0] * arm[1] + force[1] * arm[0]), units)
+    add_fixed(sums, 4, Real(0.5) * (force[0] * arm[2] + force[2] * arm[0]), units)
+    add_fixed(sums, 5, Real(0.5) * (force[1] * arm[2] + force[2] * arm[1]), units)
+
+
+@wp.func
+def pair_axis_stiffness(d: Vec3, normal_force: Real, overlap: Real) -> Vec3:
+    """k_n d_i^4 / |d|^2 per axis [N m], k_n = F_n / u the secant normal stiffness."""
+    d2 = wp.cw_mul(d, d)
+    return (normal_force / (overlap * wp.dot(d, d))) * wp.cw_mul(d2, d2)
+
+
+@wp.func
+def add_row_stiffness(cell: Cell, stiffness: Vec3, touching: int,
+                      sums: wp.array(dtype=wp.int64)):
+    """One owned row's stiffness terms (summed in the row's order, ascending partner pid,
+    the same on every decomposition) and touching pairs into the sums 6-9."""
     for axis in range(3):
-        component2 = d[axis] * d[axis]
-        add_fixed(sums, 6 + axis, kn * component2 * component2 / length2,
-                  cell.stiffness_resolution)
-    wp.atomic_add(sums, 9, wp.int64(1))
+        add_fixed(sums, 6 + axis, stiffness[axis], cell.stiffness_units)
+    wp.atomic_add(sums, 9, wp.int64(touching))
 
 
 @wp.func
-def add_kinetic_stress(cell: Cell, m: Real, v: Vec3, sums: wp.array(dtype=wp.int64)):
-    """One owned sphere's m v (x) v into sums[10:16] (fixed point, order-free); called by the
-    leapfrog kernel (warpdem/integrate/kernels.py) with the new velocity."""
-    res = cell.stress_resolution
-    add_fixed(sums, 10, m * v[0] * v[0], res)
-    add_fixed(sums, 11, m * v[1] * v[1], res)
-    add_fixed(sums, 12, m * v[2] * v[2], res)
-    add_fixed(sums, 13, m * v[0] * v[1], res)
-    add_fixed(sums, 14, m * v[0] * v[2], res)
-    add_fixed(sums, 15, m * v[1] * v[2], res)
+def add_sphere_stress(cell: Cell, force: Vec3, x: Vec3, m: Real, v: Vec3,
+                      sums: wp.array(dtype=wp.int64)):
+    """One owned sphere's F (x) (x - c) into the sums 0-5 and m v (x) v into 10-15 (see the
+    module notes); called by the leapfrog kernel (warpdem/integrate/kernels.py) with the
+    position the forces were taken at and the new velocity."""
+    add_moment(cell, force, x - cell.motion[2], sums)
+    units = cell.stress_units
+    add_fixed(sums, 10, m * v[0] * v[0], units)
+    add_fixed(sums, 11, m * v[1] * v[1], units)
+    add_fixed(sums, 12, m * v[2] * v[2], units)
+    add_fixed(sums, 13, m * v[0] * v[1], units)
+    add_fixed(sums, 14, m * v[0] * v[2], units)
+    add_fixed(sums, 15, m * v[1] * v[2], units)
 
 
 @wp.kernel(enable_backward=False)
-def remap_affine(old_lower: Vec3, new_lower: Vec3, scale: Vec3, owned_count: int,
-                 position: wp.array(dtype=Vec3), position_ref: wp.array(dtype=Vec3)):
-    """x <- new_lower + (x - old_lower) * scale on every row; the owned rows' build
-    references too, so the displacement since the build stays the fluctuation's."""
+def sphere_moments(force: wp.array(dtype=Vec3), position: wp.array(dtype=Vec3), cell: Cell,
+                   sums: wp.array(dtype=wp.int64)):
+    """F (x) (x - c) of every owned row into the sums 0-5: the spheres' part of the contact
+    stress when forces are taken without a step (``Simulation.compute_forces``)."""
     i = wp.tid()
+    add_moment(cell, force[i], position[i] - cell.motion[2], sums)
+
+
+@wp.kernel(enable_backward=False)
+def remap_affine(remap: wp.array(dtype=Vec3), owned_count: int,
+                 position: wp.array(dtype=Vec3), position_ref: wp.array(dtype=Vec3)):
+    """x <- new_lower + (x - old_lower) * scale on every row, ``remap`` = [old_lower,
+    new_lower, scale]; the owned rows' build references too, so the displacement since the
+    build stays the fluctuation's."""
+    i = wp.tid()
+    old_lower = remap[0]
+    new_lower = remap[1]
+    scale = remap[2]
     position[i] = new_lower + wp.cw_mul(position[i] - old_lower, scale)
     if i < owned_count:
         position_ref[i] = new_lower + wp.cw_mul(position_ref[i] - old_lower, scale)
@@ -158,16 +202,13 @@ def wrapped(position: np.ndarray, lower, upper, periodic_axes) -> np.ndarray:
 
 def cell_stress(sums: np.ndarray, stress_resolution: float, volume: float) -> np.ndarray:
     """The cell stress tensor [Pa] (3 x 3, compression positive) from the reduced sums."""
-    values = (sums[0:6] + sums[10:16]) * stress_resolution / volume
-    tensor = np.zeros((3, 3))
-    for value, (i, j) in zip(values, TENSOR_PAIRS):
-        tensor[i, j] = tensor[j, i] = value
-    return tensor
+    values = (sums[0:6] + sums[10:16]) * (stress_resolution / volume)
+    return values[TENSOR_INDEX]
 
 
 def cell_stiffness(sums: np.ndarray, stiffness_resolution: float, volume: float) -> np.ndarray:
     """K_i = dsigma_ii / deps_ii per axis [Pa] from the reduced sums."""
-    return sums[6:9] * stiffness_resolution / volume
+    return sums[6:9] * (stiffness_resolution / volume)
 
 
 def servo_inputs(stress: np.ndarray, stiffness: np.ndarray, lengths: np.ndarray,
@@ -175,6 +216,6 @@ def servo_inputs(stress: np.ndarray, stiffness: np.ndarray, lengths: np.ndarray,
     """The cell as six walls for warpdem/walls/servo.py: per face the force sigma_ii A_i [N],
     the stiffness 2 K_i A_i / L_i [N/m] (each face takes half of a length change) and the
     number of touching pairs."""
-    force = np.repeat(np.diag(stress) * areas, 2)
+    force = np.repeat(stress.diagonal() * areas, 2)
     stiff = np.repeat(2.0 * stiffness * areas / lengths, 2)
     return force, stiff, np.full(6, contacts, dtype=np.int64)

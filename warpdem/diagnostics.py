@@ -36,9 +36,9 @@ def measure_contacts(sim) -> None:
     else:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
-        wp.launch(sim.kernels.measure_contacts, dim=p.total_count,
+        wp.launch(sim.kernels.measure_contacts, dim=nl.visit.shape[0],
                   inputs=[nl.visit, p.position, p.image, p.self_row, sim.cell_constants(), p.radius,
-                          *lists, sim.params, history],
+                          *lists, p.owned_count, sim.params, history],
                   outputs=outputs, device=sim.device)
 
 

@@ -35,7 +35,7 @@ from warpdem.config import PAIR_SUM_MODES, MaterialConfig
 from warpdem.contact.kernels import kernels_for, record_force_launches
 from warpdem.contact.registry import LAWS
 from warpdem.integrate.kernels import record_integrate, scale_radii
-from warpdem.neighbor.pairs import NeighborList
+from warpdem.neighbor.pairs import NeighborList, host_reader, write_back
 from warpdem.parallel.domain import Domain
 from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, ordered_sum
 from warpdem.state import Particles
@@ -104,7 +104,7 @@ class Simulation:
         self.pair_gather = pair_sum == "gather" or (pair_sum == "auto" and
                                                not wp.get_device(device).is_cpu)
         self.law = LAWS[material.contact_law]
-        self.kernels = kernels_for(self.law)
+        self.kernels = kernels_for(self.law, self.periodic)
         self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
@@ -121,6 +121,8 @@ class Simulation:
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
         self.cell_sum = wp.zeros(periodic_cell.CELL_SUM_SIZE, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
+        self._wall_sum_host = host_reader(self.wall_sum)
+        self._cell_sum_host = host_reader(self.cell_sum)
         self._sums = 18 + periodic_cell.CELL_SUM_SIZE
         self._step_buffer = np.zeros(self._sums + 1, dtype=np.int64)
         self._step_reduced = np.zeros(self._sums + 1, dtype=np.int64)
@@ -134,6 +136,14 @@ class Simulation:
         """Fixed-point units of the cell sums [N m] (set with the stiffness resolution)."""
         self.cell_rate = np.zeros(3)
         """Deformation rate D of the cell in the last step [1/s] (periodic)."""
+        self._cell_motion = wp.zeros(3, dtype=Vec3, device=device)
+        self._cell_motion_host = self._cell_motion.numpy()
+        """The Cell's lengths, rate and lower corner (warpdem/cell.py), written before each
+        force launch."""
+        self._remap = wp.zeros(3, dtype=Vec3, device=device)
+        self._remap_host = self._remap.numpy()
+        """The affine remap's old lower corner, new lower corner and scale (periodic)."""
+        self._cell = None
         self._cell_scale = np.ones(3)
         """Product of the cell's length ratios since the last build (periodic)."""
         self.cell_stress = np.zeros((3, 3))
@@ -330,7 +340,8 @@ class Simulation:
         docs/design.md); re-recorded when an array, a row count or a constant changed."""
         p = self.particles
         nl = self.neighbor
-        key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version)
+        key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version,
+               self.cell_stress_resolution, self.cell_stiffness_resolution)
         if self._launches is not None and self._launches[0] == key:
             return self._launches[1]
         lower, upper = self._wall_planes()
@@ -342,10 +353,9 @@ class Simulation:
                                      self.cell_constants(), self.cell_sum)
         launches = {"forces": forces, "integrate": integrate}
         if self.periodic:
-            zero = Vec3(0.0, 0.0, 0.0)
             launches["remap"] = wp.launch(
                 periodic_cell.remap_affine, dim=p.total_count,
-                inputs=[zero, zero, zero, p.owned_count, p.position, p.position_ref],
+                inputs=[self._remap, p.owned_count, p.position, p.position_ref],
                 device=self.device, record_cmd=True)
         self._launches = (key, launches)
         return launches
@@ -358,22 +368,29 @@ class Simulation:
         return self.walls.lower, self.walls.upper
 
     def cell_constants(self) -> periodic_cell.Cell:
-        """The Cell struct of this step (lengths, deformation rate, resolutions)."""
-        return periodic_cell.cell_struct(self.periodic, self.walls.lengths, self.cell_rate,
-                                         self.cell_stress_resolution,
-                                         self.cell_stiffness_resolution)
+        """The Cell struct (one per pair of resolutions), its motion array set to the servo's
+        current lengths, the last deformation rate and the current lower corner."""
+        host = self._cell_motion_host
+        host[0] = self.walls.lengths
+        host[1] = self.cell_rate
+        host[2] = self.walls.lower
+        write_back(self._cell_motion, host)
+        units = (self.cell_stress_resolution, self.cell_stiffness_resolution)
+        if self._cell is None or self._cell[0] != units:
+            self._cell = (units, periodic_cell.cell_struct(self.periodic, self._cell_motion,
+                                                           *units))
+        return self._cell[1]
 
     def _launch_forces(self) -> None:
         forces = self._record()["forces"]
         if self.periodic:
-            # the launch that reads the pairs takes the cell of this step
-            forces[0].set_param_by_name("cell", self.cell_constants())
+            self.cell_constants()
             self.cell_sum.zero_()
         else:
             # the last launch takes the walls (the scatter kernel or the gather pass)
             forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
             forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
-        self.wall_sum.zero_()
+            self.wall_sum.zero_()
         if not self.pair_gather:
             self.particles.force.zero_()
             self.particles.torque.zero_()
@@ -408,8 +425,12 @@ class Simulation:
         self._launch_forces()
         self._set_wall_sums(exact_sum(self.comm, self.wall_sum.numpy()))
         if self.periodic:
+            p = self.particles
+            wp.launch(periodic_cell.sphere_moments, dim=p.owned_count,
+                      inputs=[p.force, p.position, self.cell_constants()],
+                      outputs=[self.cell_sum], device=self.device)
             self._set_cell_sums(exact_sum(self.comm, self.cell_sum.numpy()),
-                                float(np.prod(self.walls.lengths)))
+                                self.walls.box_volume())
 
     def integrate(self) -> float:
         """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
@@ -424,8 +445,8 @@ class Simulation:
         (MAX; non-negative doubles order like their int64 bit patterns)."""
         local = self._step_buffer
         n = self._sums
-        local[:18] = self.wall_sum.numpy()
-        local[18:n] = self.cell_sum.numpy()
+        local[:18] = self._wall_sum_host()
+        local[18:n] = self._cell_sum_host()
         local[n:] = np.array([moved], dtype=np.float64).view(np.int64)
         if self.comm.size > 1:
             # two reductions (O(log P) each): integer sums are exact in any order, and the
@@ -455,7 +476,7 @@ class Simulation:
         moved = float(reduced[n:].view(np.float64)[0])
         if self.periodic:
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
-            self._set_cell_sums(reduced[18:n].copy(), float(np.prod(lengths)))
+            self._set_cell_sums(reduced[18:n].copy(), self.walls.box_volume())
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
             self._cell_as_walls()
             moved += self._deform_cell(lower, lengths)
@@ -476,11 +497,12 @@ class Simulation:
         distance change from the cell's deformation since the build [m], which counts like a
         displacement in the rebuild decision (warpdem/cell.py)."""
         scale = self.walls.lengths / old_lengths
-        remap = self._record()["remap"]
-        remap.set_param_by_name("old_lower", Vec3(*old_lower))
-        remap.set_param_by_name("new_lower", Vec3(*self.walls.lower))
-        remap.set_param_by_name("scale", Vec3(*scale))
-        remap.launch()
+        host = self._remap_host
+        host[0] = old_lower
+        host[1] = self.walls.lower
+        host[2] = scale
+        write_back(self._remap, host)
+        self._record()["remap"].launch()
         self.cell_rate = (scale - 1.0) / self.dt
         self._cell_scale = self._cell_scale * scale
         reach = 2.0 * (self.r_max + self.radius_growth) + self.skin

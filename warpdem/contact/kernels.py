@@ -23,15 +23,17 @@ the decomposition. Two ways give exactly that sum:
 
 In a periodic cell (warpdem/cell.py) the branch vector of a pair adds the image offset
 (k_b - k_a) L and b's velocity the cell's affine part D d; the owned row of each pair's
-lower-pid sphere adds the pair to the cell's stress sums. With walls (``cell.periodic`` = 0)
-neither is touched.
+lower-pid sphere adds the pair's stiffness terms and, for a pair through a face, its
+f_b (x) (k_b - k_a) L to the cell sums (the rest of the contact stress is summed per sphere by
+the leapfrog kernel). The kernels are generated for one boundary (``kernels_for``): the
+walled ones contain none of this.
 """
 
 from dataclasses import dataclass
 
 import warp as wp
 
-from warpdem.cell import Cell, add_pair_stress, image_shift
+from warpdem.cell import Cell, add_moment, add_row_stiffness, image_offset, pair_axis_stiffness
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.types import Real, Vec3
@@ -50,14 +52,17 @@ class LawKernels:
     wall_branch_forces: wp.Kernel
 
 
-_BUILT: dict[str, LawKernels] = {}
+_BUILT: dict[tuple[str, bool], LawKernels] = {}
 
 
-def kernels_for(law: ContactLaw) -> LawKernels:
-    """The kernels of ``law`` (built on first use; one Warp module each)."""
-    if law.name not in _BUILT:
-        _BUILT[law.name] = _build(law)
-    return _BUILT[law.name]
+def kernels_for(law: ContactLaw, periodic: bool) -> LawKernels:
+    """The kernels of ``law`` for a periodic cell or for walls (built on first use; one Warp
+    module each). The boundary is fixed when the kernels are generated (``wp.static``), so
+    the walled kernels carry no image, affine or stress-sum code and the cell's no tests."""
+    key = (law.name, bool(periodic))
+    if key not in _BUILT:
+        _BUILT[key] = _build(law, bool(periodic))
+    return _BUILT[key]
 
 
 @wp.func
@@ -76,7 +81,7 @@ def wall_plane(w: int, wall_lo: Vec3, wall_hi: Vec3) -> Real:
     return wall_hi[w // 2]
 
 
-def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel)
+def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one closure per kernel)
     Params = law.params_type
     History = law.history_type
     pair_law, forces_law, wall_law = law.pair, law.forces, law.wall
@@ -124,51 +129,56 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         out[i] = total
 
     @wp.func
-    def branch(a: int, b: int, position: wp.array(dtype=Vec3),
-               image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
-        """The branch vector from a's centre to b's (b's image in a periodic cell) [m]."""
-        d = position[b] - position[a]
-        if cell.periodic == 1:
-            d = d + image_shift(image[a], image[b], cell.length)
+    def row_image(a: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> wp.vec3i:
+        """Row a's image (read only in a periodic cell)."""
+        if wp.static(periodic):
+            return image[a]
+        return wp.vec3i(0, 0, 0)
+
+    @wp.func
+    def offset(image_a: wp.vec3i, b: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
+        """The offset (k_b - k_a) L of b's image [m]; zero with walls."""
+        if wp.static(periodic):
+            return image_offset(image_a, image[b], cell.motion[0])
+        return Vec3(Real(0.0), Real(0.0), Real(0.0))
+
+    @wp.func
+    def branch_from(x_a: Vec3, image_a: wp.vec3i, b: int, position: wp.array(dtype=Vec3),
+                    image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
+        """The branch vector from centre x_a (image image_a) to b's centre, or to b's image
+        in a periodic cell [m] (adding a zero offset changes no bit)."""
+        d = position[b] - x_a
+        if wp.static(periodic):
+            d = d + offset(image_a, b, image, cell)
         return d
 
     @wp.func
-    def evaluate(a: int, b: int, k: int, x_a: Vec3, v_a: Vec3, image_a: wp.vec3i,
-                 position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
-                 angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                 image: wp.array(dtype=wp.vec3i), owned_count: int, params: Params,
-                 cell: Cell, history: wp.array(dtype=History),
-                 cell_sum: wp.array(dtype=wp.int64)) -> PairResult:
-        """The law's pair of entry k of row a (centre x_a, velocity v_a, image image_a): in a
-        periodic cell with b's image offset and affine velocity, and added to the cell sums
-        when a is owned (each pair once)."""
-        d = position[b] - x_a
-        v_b = velocity[b]
-        periodic = cell.periodic == 1
-        if periodic:
-            d = d + image_shift(image_a, image[b], cell.length)
-            v_b = v_b + wp.cw_mul(cell.rate, d)
-        pair = pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
-        if periodic and pair.touching == 1 and a < owned_count:
-            add_pair_stress(cell, pair.force, d, pair.normal_force, pair.overlap, cell_sum)
-        return pair
+    def branch(a: int, b: int, position: wp.array(dtype=Vec3),
+               image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
+        """The branch vector from a's centre to b's (b's image in a periodic cell) [m]."""
+        return branch_from(position[a], row_image(a, image, cell), b, position, image, cell)
 
     @wp.func
-    def receiver(b: int, self_row: wp.array(dtype=wp.int32), cell: Cell) -> int:
+    def evaluate(a: int, b: int, k: int, d: Vec3, v_a: Vec3,
+                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                 radius: wp.array(dtype=Real), params: Params, cell: Cell,
+                 history: wp.array(dtype=History)) -> PairResult:
+        """The law's pair of entry k of row a with branch vector d (b's velocity plus the
+        cell's affine part D d in a periodic cell)."""
+        v_b = velocity[b]
+        if wp.static(periodic):
+            v_b = v_b + wp.cw_mul(cell.motion[1], d)
+        return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
+
+    @wp.func
+    def receiver(b: int, self_row: wp.array(dtype=wp.int32), owned_count: int, cell: Cell) -> int:
         """The row that takes partner b's share: b, or in a periodic cell the owned row of
         the sphere of which b is an image on this rank (that image lists no pairs)."""
-        if cell.periodic == 1:
+        if wp.static(periodic) and b >= owned_count:
             owner = self_row[b]
             if owner >= 0:
                 return owner
         return b
-
-    @wp.func
-    def row_image(a: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> wp.vec3i:
-        """Row a's image (read only in a periodic cell)."""
-        if cell.periodic == 1:
-            return image[a]
-        return wp.vec3i(0, 0, 0)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
@@ -188,16 +198,31 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         x_a = position[a]
         v_a = velocity[a]
         image_a = row_image(a, image, cell)
+        stress_sums = wp.static(periodic) and a < owned_count
+        stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
+        touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            pair = evaluate(a, b, k, x_a, v_a, image_a, position, velocity, angular_velocity,
-                            radius, image, owned_count, params, cell, history, cell_sum)
+            shift = offset(image_a, b, image, cell)
+            d = position[b] - x_a
+            if wp.static(periodic):
+                d = d + shift
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
+                            history)
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
-                target = receiver(b, self_row, cell)
+                target = receiver(b, self_row, owned_count, cell)
                 wp.atomic_add(force, target, pair.force)
                 wp.atomic_add(torque, target, pair.torque_b)
+                if stress_sums:
+                    stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
+                                                                pair.overlap)
+                    touching = touching + 1
+                    if wp.dot(shift, shift) > Real(0.0):
+                        add_moment(cell, pair.force, shift, cell_sum)
+        if stress_sums:
+            add_row_stiffness(cell, stiffness, touching, cell_sum)
         if a < owned_count:
             # after every pair of a (pairs with lower-pid partners were visited earlier)
             push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi,
@@ -223,13 +248,27 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
         x_a = position[a]
         v_a = velocity[a]
         image_a = row_image(a, image, cell)
+        stress_sums = wp.static(periodic) and a < owned_count
+        stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
+        touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
-            pair = evaluate(a, partner_row[k], k, x_a, v_a, image_a, position, velocity,
-                            angular_velocity, radius, image, owned_count, params, cell,
-                            history, cell_sum)
+            b = partner_row[k]
+            shift = offset(image_a, b, image, cell)
+            d = position[b] - x_a
+            if wp.static(periodic):
+                d = d + shift
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
+                            history)
             pair_force[k] = pair.force
             pair_torque_a[k] = pair.torque_a
             pair_torque_b[k] = pair.torque_b
+            if stress_sums and pair.touching == 1:
+                stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force, pair.overlap)
+                touching = touching + 1
+                if wp.dot(shift, shift) > Real(0.0):
+                    add_moment(cell, pair.force, shift, cell_sum)
+        if stress_sums:
+            add_row_stiffness(cell, stiffness, touching, cell_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def gather_forces(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
@@ -278,8 +317,8 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
                          cell: Cell,
                          radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                          row_start: wp.array(dtype=wp.int32),
-                         partner_count: wp.array(dtype=wp.int32), params: Params,
-                         history: wp.array(dtype=History),
+                         partner_count: wp.array(dtype=wp.int32), owned_count: int,
+                         params: Params, history: wp.array(dtype=History),
                          contact_force_sum: wp.array(dtype=Real),
                          contact_number: wp.array(dtype=wp.int32)):
         """Scatter form: per row, touching partners and the sum of their contact force
@@ -291,7 +330,7 @@ def _build(law: ContactLaw) -> LawKernels:  # noqa: C901 (one closure per kernel
             b = partner_row[k]
             value = magnitude(a, b, k, position, image, cell, radius, params, history)
             if value > Real(0.0):
-                target = receiver(b, self_row, cell)
+                target = receiver(b, self_row, owned_count, cell)
                 wp.atomic_add(contact_force_sum, a, value)
                 wp.atomic_add(contact_force_sum, target, value)
                 wp.atomic_add(contact_number, a, 1)
@@ -356,7 +395,7 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                               params, *walls],
                       outputs=[p.force, p.torque, wall_sum], device=p.device, record_cmd=True),
         ]
-    return [wp.launch(kernels.scatter, dim=p.total_count,
+    return [wp.launch(kernels.scatter, dim=nl.visit.shape[0],
                       inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
                               p.image, p.self_row, *lists, p.owned_count, params, cell,
                               *walls],

@@ -6,7 +6,7 @@ build [m^2], [1] 1 when a non-finite position or velocity was produced.
 
 import warp as wp
 
-from warpdem.cell import Cell, add_kinetic_stress
+from warpdem.cell import Cell, add_sphere_stress
 from warpdem.contact.laws import true_sign
 from warpdem.types import Real, Vec3
 
@@ -38,20 +38,23 @@ def integrate_leapfrog(
     status: wp.array(dtype=Real),
     cell_sum: wp.array(dtype=wp.int64),
 ):
-    """One leapfrog step of an owned row; in a periodic cell also its kinetic stress sums."""
+    """One leapfrog step of an owned row; in a periodic cell also its part of the stress sums
+    (contact moment and kinetic, warpdem/cell.py)."""
     i = wp.tid()
+    f = force[i]
     v = velocity[i]
     w = angular_velocity[i]
-    a = damp(force[i] / mass[i], v, damping, dt)
+    a = damp(f / mass[i], v, damping, dt)
     alpha = damp(torque[i] / inertia[i], w, damping, dt)
     v = v + a * dt
     w = w + alpha * dt
-    x = position[i] + v * dt
+    x_old = position[i]
+    x = x_old + v * dt
     velocity[i] = v
     angular_velocity[i] = w
     position[i] = x
     if cell.periodic == 1:
-        add_kinetic_stress(cell, mass[i], v, cell_sum)
+        add_sphere_stress(cell, f, x_old, mass[i], v, cell_sum)
     d = x - position_ref[i]
     wp.atomic_max(status, 0, wp.dot(d, d))
     check = wp.dot(x, x) + wp.dot(v, v) + wp.dot(w, w)
@@ -77,8 +80,8 @@ def scale_radii(
 def record_integrate(p, damping: float, dt: float, status: wp.array, cell: Cell,
                      cell_sum: wp.array):
     """The recorded leapfrog launch over the owned rows of the particles ``p``; ``status``
-    receives the largest squared displacement and the non-finite flag, ``cell_sum`` the kinetic
-    sums in a periodic ``cell`` (its flag and stress resolution are read)."""
+    receives the largest squared displacement and the non-finite flag, ``cell_sum`` the
+    spheres' stress sums in a periodic ``cell``."""
     return wp.launch(integrate_leapfrog, dim=p.owned_count,
                      inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping),
                              Real(dt), cell],

@@ -16,7 +16,8 @@ Invariants:
 - History of a pair lives in the entry of its lower-pid particle; ghost rows receive their
   owner's entries when they are created; a rebuild carries history over by partner pid, so
   rebuild timing never changes results.
-- ``visit`` lists the rows in ascending pid: the force kernel walks pairs in that order.
+- ``visit`` lists the rows that hold pairs (all but the images of spheres owned here) in
+  ascending pid: the force kernel walks pairs in that order.
 - The build writes each row's candidates into a per-row scratch of ``slots`` columns first and
   never truncates silently: the build kernel counts past capacity; the host takes the largest
   demand over all ranks, grows every rank's scratch together and redoes the build.
@@ -47,6 +48,15 @@ def write_back(array: wp.array, host: np.ndarray) -> None:
     """Make host edits of ``array.numpy()`` effective: a view on the CPU, a copy elsewhere."""
     if not array.device.is_cpu:
         array.assign(host)
+
+
+def host_reader(array: wp.array):
+    """A function that returns ``array``'s current values on the host: a view made once on
+    the CPU, a copy at each call elsewhere."""
+    if array.device.is_cpu:
+        view = array.numpy()
+        return lambda: view
+    return array.numpy
 
 
 def row_offsets(count: np.ndarray) -> np.ndarray:
@@ -297,8 +307,10 @@ class NeighborList:
         )
         self.current, self.spare = new, old
         self.rows = total
-        self.visit = wp.array(order, dtype=wp.int32, device=self.device)
         self._self_row = particles.host("self_row").copy()
+        # images of spheres owned here list nothing: the force kernel skips their rows
+        self.visit = wp.array(order[self._self_row[order] < 0], dtype=wp.int32,
+                              device=self.device)
         if self.gather:
             self._index_incoming(total)
         self.builds += 1

@@ -56,25 +56,35 @@ def grid_dims(size: int) -> list[int]:
 
 @dataclass
 class HaloLink:
-    """One direction of one axis of the ghost refresh: recorded launches, buffers, host views;
-    a link from this rank to itself has only ``copy``."""
+    """One direction of one axis of the ghost refresh to or from another rank: recorded
+    launches, buffers and their host views."""
 
     dest: int
     source: int
     tag: int
-    copy: object
-    """Recorded row-to-row launch of a link from this rank to itself, or None."""
     pack: object
     """Recorded pack launch, or None when nothing is sent."""
-    send: wp.array | None
-    """Message buffer (None on a link to this rank itself), likewise recv and the host views."""
+    send: wp.array
     index: wp.array
-    """Rows packed or copied (kept alive for the recorded launch)."""
+    """Rows packed (kept alive for the recorded launch)."""
     unpack: object
     """Recorded unpack launch, or None when nothing is received."""
-    recv: wp.array | None
-    send_host: np.ndarray | None
-    recv_host: np.ndarray | None
+    recv: wp.array
+    send_host: np.ndarray
+    recv_host: np.ndarray
+
+
+@dataclass
+class HaloStage:
+    """One stage of the ghost refresh: first one row-to-row copy of the ghosts that image this
+    rank's own rows (the links to itself of this and earlier axes that no message came between,
+    each ghost copied straight from the row it finally images), then the messages of one axis."""
+
+    copy: object
+    """Recorded copy launch, or None."""
+    copy_rows: tuple
+    """The copy's source and target rows (kept alive for the recorded launch)."""
+    links: list[HaloLink]
 
 
 class Domain:
@@ -292,53 +302,75 @@ class Domain:
                 self.send_lists.append((axis, dest, rows, source,
                                         np.arange(start, start + count)))
 
-    def _record_refresh(self, particles: Particles) -> list:
-        """Per axis, per direction: recorded pack/unpack launches, their buffers and host views,
-        or for a link from this rank to itself one recorded copy (made once per build)."""
+    def _record_refresh(self, particles: Particles) -> list[HaloStage]:
+        """The refresh plan (made once per build): per axis with messages one stage, its
+        copies and those of earlier axes without messages first; then a last stage for the
+        copies after the last message."""
         device = particles.device
         me = self.cart.Get_rank()
         forward = [particles.position, particles.velocity, particles.angular_velocity]
-        plan: dict[int, list[HaloLink]] = {}
-        for axis, dest, rows, source, recv_rows in self.send_lists:
-            index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32, device=device)
-            first = int(recv_rows[0]) if len(recv_rows) else 0
-            # rows of one entry travel one way (down, then up, per axis): tag = that way
-            tag = len(plan.get(axis, []))
-            if dest == me and source == me:
-                copy = wp.launch(copy_halo, dim=len(rows), inputs=[index, first],
-                                 outputs=forward, device=device, record_cmd=True)
-                plan.setdefault(axis, []).append(HaloLink(
-                    dest=dest, source=source, tag=tag, copy=copy if len(rows) else None,
-                    pack=None, send=None, index=index, unpack=None, recv=None,
-                    send_host=None, recv_host=None))
-                continue
-            send = wp.zeros((len(rows), 9), dtype=Real, device=device)
-            recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
-            pack = wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
-                             outputs=[send], device=device, record_cmd=True)
-            unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
-                               outputs=forward, device=device, record_cmd=True)
-            plan.setdefault(axis, []).append(HaloLink(
-                dest=dest, source=source, tag=tag, copy=None,
-                pack=pack if len(rows) else None, send=send, index=index,
-                unpack=unpack if len(recv_rows) else None, recv=recv,
-                send_host=send.numpy(), recv_host=recv.numpy()))
-        return list(plan.values())
+        # the row each ghost copied on this rank finally images (itself for the other rows)
+        root = np.arange(particles.total_count, dtype=np.int32)
+        copies: list[np.ndarray] = []
+        stages: list[HaloStage] = []
+
+        def stage(links: list[HaloLink]) -> None:
+            copy, rows = None, ()
+            if copies:
+                target = np.concatenate(copies)
+                rows = (wp.array(root[target], dtype=wp.int32, device=device),
+                        wp.array(target, dtype=wp.int32, device=device))
+                copy = wp.launch(copy_halo, dim=len(target), inputs=list(rows), outputs=forward,
+                                 device=device, record_cmd=True)
+                copies.clear()
+            if copy is not None or links:
+                stages.append(HaloStage(copy=copy, copy_rows=rows, links=links))
+
+        axes = sorted({entry[0] for entry in self.send_lists})
+        for axis in axes:
+            links = []
+            for entry_axis, dest, rows, source, recv_rows in self.send_lists:
+                if entry_axis != axis:
+                    continue
+                if dest == me and source == me:
+                    root[recv_rows] = root[rows]
+                    if len(recv_rows):
+                        copies.append(np.asarray(recv_rows, dtype=np.int32))
+                    continue
+                # rows of one entry travel one way (down, then up, per axis): tag = that way
+                tag = len(links)
+                index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32,
+                                 device=device)
+                first = int(recv_rows[0]) if len(recv_rows) else 0
+                send = wp.zeros((len(rows), 9), dtype=Real, device=device)
+                recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
+                pack = wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
+                                 outputs=[send], device=device, record_cmd=True)
+                unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
+                                   outputs=forward, device=device, record_cmd=True)
+                links.append(HaloLink(
+                    dest=dest, source=source, tag=tag, pack=pack if len(rows) else None,
+                    send=send, index=index, unpack=unpack if len(recv_rows) else None,
+                    recv=recv, send_host=send.numpy(), recv_host=recv.numpy()))
+            if links:
+                stage(links)
+        stage([])
+        return stages
 
     def refresh_ghosts(self, particles: Particles) -> None:
         """Copy the FORWARD fields of every ghost from its owner (same order as the build): per
         axis, pack kernels, both directions' messages (9 floats per row) in flight together,
-        then unpack kernels; the next axis forwards what this one received. A link from this
-        rank to itself is a row-to-row copy, no message (the same values arrive)."""
+        then unpack kernels; the next axis forwards what this one received. The ghosts a rank
+        sends itself are copied row to row, no message (the same values arrive), in one
+        launch per run of axes without messages."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
-        for links in self._refresh_plan:
-            messages = [link for link in links if link.send is not None]
+        for stage in self._refresh_plan:
+            if stage.copy is not None:
+                stage.copy.launch()
+            messages = stage.links
             requests = [self.cart.Irecv(link.recv_host, source=link.source, tag=link.tag)
                         for link in messages if link.source >= 0]
-            for link in links:
-                if link.copy is not None:
-                    link.copy.launch()
             for link in messages:
                 if link.pack is not None:
                     link.pack.launch()

@@ -45,18 +45,19 @@ def unpack_halo(
 
 @wp.kernel(enable_backward=False)
 def copy_halo(
-    rows: wp.array(dtype=wp.int32),
-    first_row: int,
+    source: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=wp.int32),
     # outputs
     position: wp.array(dtype=Vec3),
     velocity: wp.array(dtype=Vec3),
     angular_velocity: wp.array(dtype=Vec3),
 ):
-    """A rank's ghosts of its own rows (a periodic axis it does not share): row
-    ``first_row + q`` takes the FORWARD fields of ``rows[q]``, with no buffer or message."""
+    """A rank's ghosts of its own rows (periodic axes it does not share): row ``target[q]``
+    takes the FORWARD fields of row ``source[q]``, with no buffer or message. No source is a
+    target of the same launch, so the rows may be copied in any order."""
     q = wp.tid()
-    i = rows[q]
-    j = first_row + q
+    i = source[q]
+    j = target[q]
     position[j] = position[i]
     velocity[j] = velocity[i]
     angular_velocity[j] = angular_velocity[i]

@@ -91,6 +91,11 @@ class WallServo:
         """Box edge lengths [m], shape (3,)."""
         return self.upper - self.lower
 
+    def box_volume(self) -> float:
+        """Box volume [m^3]."""
+        length = self.upper - self.lower
+        return float(length[0] * length[1] * length[2])
+
     def areas(self) -> np.ndarray:
         """Face area of each axis's walls [m^2], shape (3,)."""
         length = self.lengths
