@@ -47,10 +47,10 @@ from warpdem.types import Real, Vec3
 
 BOUNDARIES = ("walls", "periodic")
 
-CELL_SUM_SIZE = 16
-"""int64 cell sums: 0-5 contact stress sum f (x) d (xx, yy, zz, xy, xz, yz) [N m], 6-8
-stiffness sums per axis [N m], 9 touching pairs, 10-15 kinetic m v (x) v [N m]; fixed point,
-the units in ``Cell``."""
+CELL_SUM_SIZE = 10
+"""int64 cell sums: 0-5 the stress sum, contacts f (x) d and kinetic m v (x) v (xx, yy, zz,
+xy, xz, yz) [N m], 6-8 stiffness sums per axis [N m], 9 touching pairs; fixed point, the units
+in ``Cell``."""
 CELL_FIXED_POINT_BITS = 40
 TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 """Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
@@ -136,17 +136,19 @@ def add_row_stiffness(cell: Cell, stiffness: Vec3, touching: int,
 @wp.func
 def add_sphere_stress(cell: Cell, force: Vec3, x: Vec3, m: Real, v: Vec3,
                       sums: wp.array(dtype=wp.int64)):
-    """One owned sphere's F (x) (x - c) into the sums 0-5 and m v (x) v into 10-15 (see the
-    module notes); called by the leapfrog kernel (warpdem/integrate/kernels.py) with the
-    position the forces were taken at and the new velocity."""
-    add_moment(cell, force, x - cell.motion[2], sums)
+    """One owned sphere's F (x) (x - c) + m v (x) v into the sums 0-5 (see the module notes;
+    one fixed-point term per component); called by the leapfrog kernel
+    (warpdem/integrate/kernels.py) with the position the forces were taken at and the new
+    velocity."""
+    arm = x - cell.motion[2]
+    mv = m * v
     units = cell.stress_units
-    add_fixed(sums, 10, m * v[0] * v[0], units)
-    add_fixed(sums, 11, m * v[1] * v[1], units)
-    add_fixed(sums, 12, m * v[2] * v[2], units)
-    add_fixed(sums, 13, m * v[0] * v[1], units)
-    add_fixed(sums, 14, m * v[0] * v[2], units)
-    add_fixed(sums, 15, m * v[1] * v[2], units)
+    add_fixed(sums, 0, force[0] * arm[0] + mv[0] * v[0], units)
+    add_fixed(sums, 1, force[1] * arm[1] + mv[1] * v[1], units)
+    add_fixed(sums, 2, force[2] * arm[2] + mv[2] * v[2], units)
+    add_fixed(sums, 3, Real(0.5) * (force[0] * arm[1] + force[1] * arm[0]) + mv[0] * v[1], units)
+    add_fixed(sums, 4, Real(0.5) * (force[0] * arm[2] + force[2] * arm[0]) + mv[0] * v[2], units)
+    add_fixed(sums, 5, Real(0.5) * (force[1] * arm[2] + force[2] * arm[1]) + mv[1] * v[2], units)
 
 
 @wp.kernel(enable_backward=False)
@@ -202,8 +204,16 @@ def wrapped(position: np.ndarray, lower, upper, periodic_axes) -> np.ndarray:
 
 def cell_stress(sums: np.ndarray, stress_resolution: float, volume: float) -> np.ndarray:
     """The cell stress tensor [Pa] (3 x 3, compression positive) from the reduced sums."""
-    values = (sums[0:6] + sums[10:16]) * (stress_resolution / volume)
-    return values[TENSOR_INDEX]
+    return (sums[0:6] * (stress_resolution / volume))[TENSOR_INDEX]
+
+
+def restored_sums(values) -> np.ndarray:
+    """Cell sums from a checkpoint: CELL_SUM_SIZE of them since version 6; version 5 stored
+    16, the kinetic part apart in 10-15, which is folded into 0-5 here."""
+    sums = np.asarray(values, dtype=np.int64)
+    if len(sums) == 16:
+        sums = np.concatenate([sums[0:6] + sums[10:16], sums[6:10]])
+    return sums
 
 
 def cell_stiffness(sums: np.ndarray, stiffness_resolution: float, volume: float) -> np.ndarray:
@@ -212,10 +222,17 @@ def cell_stiffness(sums: np.ndarray, stiffness_resolution: float, volume: float)
 
 
 def servo_inputs(stress: np.ndarray, stiffness: np.ndarray, lengths: np.ndarray,
-                 areas: np.ndarray, contacts: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 contacts: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The cell as six walls for warpdem/walls/servo.py: per face the force sigma_ii A_i [N],
     the stiffness 2 K_i A_i / L_i [N/m] (each face takes half of a length change) and the
-    number of touching pairs."""
-    force = np.repeat(stress.diagonal() * areas, 2)
-    stiff = np.repeat(2.0 * stiffness * areas / lengths, 2)
-    return force, stiff, np.full(6, contacts, dtype=np.int64)
+    number of touching pairs. (Plain floats: a step calls this twice, and numpy's per-call
+    cost on three numbers was most of it.)"""
+    lx, ly, lz = lengths.tolist()
+    areas = (ly * lz, lx * lz, lx * ly)
+    sigma = stress.diagonal().tolist()
+    k = stiffness.tolist()
+    force = [sigma[axis] * areas[axis] for axis in range(3)]
+    stiff = [2.0 * k[axis] * areas[axis] / (lx, ly, lz)[axis] for axis in range(3)]
+    return (np.array([force[0], force[0], force[1], force[1], force[2], force[2]]),
+            np.array([stiff[0], stiff[0], stiff[1], stiff[1], stiff[2], stiff[2]]),
+            np.full(6, contacts, dtype=np.int64))

@@ -14,7 +14,7 @@ the cell's contact stress sums, step 4 its kinetic sums, and in step 5 the cell'
 same WallServo, reading the cell as six walls) changes the lengths and every row is remapped
 affinely.
 Steps 4 and 6 share one collective (two non-blocking Allreduces, O(log P): a SUM of the 18
-wall and 16 cell integers and a MAX of the displacement's bit pattern), started after the
+wall and 10 cell integers and a MAX of the displacement's bit pattern), started after the
 integration and
 completed after the next step's ghost refresh (one wait per step for the other ranks). A
 step launches two (gather: three) recorded kernels and reads two small status arrays; it
@@ -56,7 +56,7 @@ class UnstableError(RuntimeError):
 class StepState:
     """Where a run stands between steps, beyond the particles: step count, time [s], the last
     step's exact wall sums (18 int64: forces, stiffnesses, contact counts) and their
-    fixed-point resolutions [N], [N/m]; in a periodic cell ``cell`` (the last step's 16 cell
+    fixed-point resolutions [N], [N/m]; in a periodic cell ``cell`` (the last step's 10 cell
     sums, the volume they were taken in [m^3], the deformation rate [1/s] and the sums'
     resolutions [N m]; empty with walls). A checkpoint's contents (warpdem/io/checkpoint.py)."""
 
@@ -165,7 +165,7 @@ class Simulation:
                 self.cell_stress_resolution = c["stress_resolution"]
                 self.cell_stiffness_resolution = c["stiffness_resolution"]
                 self.cell_rate = np.asarray(c["rate"], dtype=np.float64)
-                self._set_cell_sums(np.asarray(c["sums"], dtype=np.int64), c["volume"])
+                self._set_cell_sums(periodic_cell.restored_sums(c["sums"]), c["volume"])
         self.radius_growth = 0.0
         self.r_max = 0.0
         self.needs_rebuild = True
@@ -417,8 +417,7 @@ class Simulation:
         """wall_force, wall_stiffness, wall_contacts: the cell's stress and stiffness seen as
         six walls of the current cell (so ``walls.stresses`` gives the cell stress)."""
         self.wall_force, self.wall_stiffness, self.wall_contacts = periodic_cell.servo_inputs(
-            self.cell_stress, self.cell_stiffness, self.walls.lengths, self.walls.areas(),
-            int(self._cell_sums[9]))
+            self.cell_stress, self.cell_stiffness, self.walls.lengths, int(self._cell_sums[9]))
 
     def compute_forces(self) -> None:
         """Contact and wall forces of the current positions; exact wall sums (collective)."""
@@ -506,7 +505,7 @@ class Simulation:
         self.cell_rate = (scale - 1.0) / self.dt
         self._cell_scale = self._cell_scale * scale
         reach = 2.0 * (self.r_max + self.radius_growth) + self.skin
-        return 0.5 * (reach + self.skin) * float(np.max(np.abs(self._cell_scale - 1.0)))
+        return 0.5 * (reach + self.skin) * max(abs(v - 1.0) for v in self._cell_scale.tolist())
 
     def _step(self) -> None:
         timers = self.timers

@@ -143,20 +143,26 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
 
     @wp.func
-    def branch_from(x_a: Vec3, image_a: wp.vec3i, b: int, position: wp.array(dtype=Vec3),
-                    image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
-        """The branch vector from centre x_a (image image_a) to b's centre, or to b's image
-        in a periodic cell [m] (adding a zero offset changes no bit)."""
-        d = position[b] - x_a
+    def shifted(d: Vec3, shift: Vec3) -> Vec3:
+        """d plus b's image offset in a periodic cell (adding a zero offset changes no
+        bit)."""
         if wp.static(periodic):
-            d = d + offset(image_a, b, image, cell)
+            return d + shift
         return d
+
+    @wp.func
+    def add_face_moment(cell: Cell, force_b: Vec3, shift: Vec3,
+                        cell_sum: wp.array(dtype=wp.int64)):
+        """A pair through a face (a nonzero offset): its f_b (x) (k_b - k_a) L, the part of
+        the contact stress the spheres' sums leave out (warpdem/cell.py)."""
+        if wp.dot(shift, shift) > Real(0.0):
+            add_moment(cell, force_b, shift, cell_sum)
 
     @wp.func
     def branch(a: int, b: int, position: wp.array(dtype=Vec3),
                image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
         """The branch vector from a's centre to b's (b's image in a periodic cell) [m]."""
-        return branch_from(position[a], row_image(a, image, cell), b, position, image, cell)
+        return shifted(position[b] - position[a], offset(row_image(a, image, cell), b, image, cell))
 
     @wp.func
     def evaluate(a: int, b: int, k: int, d: Vec3, v_a: Vec3,
@@ -204,9 +210,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
             shift = offset(image_a, b, image, cell)
-            d = position[b] - x_a
-            if wp.static(periodic):
-                d = d + shift
+            d = shifted(position[b] - x_a, shift)
             pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
                             history)
             if pair.touching == 1:
@@ -219,8 +223,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                     stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                 pair.overlap)
                     touching = touching + 1
-                    if wp.dot(shift, shift) > Real(0.0):
-                        add_moment(cell, pair.force, shift, cell_sum)
+                    add_face_moment(cell, pair.force, shift, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
         if a < owned_count:
@@ -254,9 +257,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
             shift = offset(image_a, b, image, cell)
-            d = position[b] - x_a
-            if wp.static(periodic):
-                d = d + shift
+            d = shifted(position[b] - x_a, shift)
             pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
                             history)
             pair_force[k] = pair.force
@@ -265,8 +266,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             if stress_sums and pair.touching == 1:
                 stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force, pair.overlap)
                 touching = touching + 1
-                if wp.dot(shift, shift) > Real(0.0):
-                    add_moment(cell, pair.force, shift, cell_sum)
+                add_face_moment(cell, pair.force, shift, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
 

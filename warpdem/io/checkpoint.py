@@ -32,10 +32,11 @@ from warpdem.parallel.reduce import gather_by_pid
 from warpdem.phases import FINISHED
 
 FORMAT = "warpdem-checkpoint"
-VERSION = 5
-READABLE_VERSIONS = (4, 5)
+VERSION = 6
+READABLE_VERSIONS = (4, 5, 6)
 """Version 5 adds the periodic cell's state to the StepState (empty with walls), so a
-version 4 checkpoint (walls) restores unchanged."""
+version 4 checkpoint (walls) restores unchanged; version 6 stores 10 cell sums instead of 16
+(the kinetic sums folded into the stress sums, warpdem/cell.py ``restored_sums``)."""
 LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 
