@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from helpers import scene
+from warpdem.cell import restored_sums
 from warpdem.diagnostics import touching_pairs
 from warpdem.walls.servo import AxisControl
 
@@ -191,3 +192,12 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     assert np.abs(kinetic).max() > 0.0
     total = expected + kinetic / float(np.prod(sim.walls.lengths))
     assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)
+
+
+def test_cell_sums_of_a_version_5_checkpoint_fold_their_kinetic_part():
+    """Version 5 checkpoints stored 16 cell sums (kinetic m v (x) v apart in 10-15); they
+    restore as the 10 sums of today (warpdem/cell.py), kinetic folded into the stress."""
+    old = np.arange(16, dtype=np.int64) * 1000
+    sums = restored_sums(old.tolist())
+    assert sums.tolist() == [10000, 12000, 14000, 16000, 18000, 20000, 6000, 7000, 8000, 9000]
+    assert restored_sums(sums.tolist()).tolist() == sums.tolist()
