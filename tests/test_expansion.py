@@ -1,5 +1,7 @@
 """Radius expansion control: the growth rule, its convergence on a small sample, bad settings."""
 
+import math
+
 import numpy as np
 import pytest
 from mpi4py import MPI
@@ -72,3 +74,40 @@ def test_bad_expansion_and_ramp_settings_are_refused(key, value):
     """Refuse out-of-range growth and ramp settings with the key in the message."""
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(preset="tiny", assignments=[f"{key}={value}"])
+
+
+def test_a_porosity_goal_is_met_by_the_last_update_without_overshoot():
+    """Between records the porosity after a growth m is 1 - (1 - n) m^3 (fixed box); the rule
+    grows at the fast rate and then by just what reaches the goal, so the carried porosity
+    stops at the goal (to rounding) instead of passing it by up to a record interval of fast
+    updates."""
+    rule = ExpansionControl(goal_stress=0.0, goal_porosity=0.4, fast=1.002, slow=1.0001,
+                            slow_fraction=0.5)
+    porosity, updates = 0.45, 0
+    while True:
+        m = rule.multiplier(0.0, porosity)
+        if m == 1.0:
+            break
+        assert 1.0 < m <= 1.002
+        porosity = 1.0 - (1.0 - porosity) * m**3
+        updates += 1
+    # 1.002^3 per update from solid fraction 0.55 to 0.60: ln(0.6 / 0.55) / (3 ln 1.002), and
+    # at most one more of the size of a rounding error
+    fast_updates = math.ceil(math.log(0.6 / 0.55) / (3 * math.log(1.002)))
+    assert fast_updates <= updates <= fast_updates + 1
+    assert porosity == pytest.approx(0.4, abs=1e-12)
+    assert rule.multiplier(0.0, 1.0) == 1.002  # nothing recorded yet
+
+
+def test_a_periodic_cell_grown_to_a_porosity_goal_stops_there():
+    """The tiny preset in a periodic cell grown to porosity 0.40 (denser than the cell's
+    stress-goal 0.413): the expansion ends at the goal, not past it."""
+    config = load_config(preset="tiny", assignments=[
+        'sample.boundary="periodic"', 'prepare.expand_target="porosity"',
+        "prepare.expand_porosity=0.40"])
+    test = Triaxial(config, MPI.COMM_WORLD)
+    test.generate()
+    test.expand()
+    porosity = test.recorder.series()["porosity"]
+    assert porosity[-1] == pytest.approx(0.40, abs=1e-9)
+    assert porosity.min() >= 0.40 - 1e-9

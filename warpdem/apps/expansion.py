@@ -28,7 +28,11 @@ and the expansion then hovers without jamming (the tiny preset expands to sigma_
 reason).
 
 With a porosity goal the radii grow by the fast multiplier while the porosity is above the
-goal and stop growing once it is reached; the phase ends when the sample has settled.
+goal, by just what reaches it at the last update (in the fixed box the solid volume grows as
+m^3, so the porosity after an update is 1 - (1 - n) m^3: the caller carries it from one
+update to the next between records), and not at all once it is reached; the phase ends when
+the sample has settled. (Growing at the fast rate until a record showed the goal overshot it:
+a cell grown to 0.39, checked every 100 steps, reached 0.366 at 7.5 MPa; docs/validation.md.)
 
 Optional stiffness cap (``growth_cap`` = prepare.growth_stiffness_cap > 0, for stiff contacts,
 docs/triaxial.md): an update's growth m - 1 is limited in size to
@@ -64,9 +68,14 @@ class ExpansionControl:
 
     def multiplier(self, mean_stress: float, porosity: float, stiffness: float = 0.0) -> float:
         """Radius factor of the next update from the last step's mean wall stress [Pa], the
-        last recorded porosity [-] and the packing's K_p [Pa] (used by the cap only)."""
+        porosity now [-] (1 before the first record) and the packing's K_p [Pa] (used by the
+        cap only)."""
         if self.goal_stress == 0.0:
-            return self.fast if porosity > self.goal_porosity else 1.0
+            if porosity <= self.goal_porosity:
+                return 1.0
+            if porosity >= 1.0:
+                return self.fast  # not yet recorded
+            return min(self.fast, ((1.0 - self.goal_porosity) / (1.0 - porosity)) ** (1.0 / 3.0))
         rate = self.fast if mean_stress < self.slow_fraction * self.goal_stress else self.slow
         error = self.goal_stress - mean_stress
         growth = error / self.goal_stress * (rate - 1.0)

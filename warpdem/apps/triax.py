@@ -312,6 +312,9 @@ class Triaxial:
                                                 loop["porosity"], stiffness)
                     if factor != 1.0:
                         sim.scale_radii(factor)
+                        if loop["porosity"] < 1.0:
+                            # the solid volume grew as factor^3 in the fixed box
+                            loop["porosity"] = 1.0 - (1.0 - loop["porosity"]) * factor**3
                 sim.step()
             d = self.record()
             loop["porosity"] = d["porosity"]
