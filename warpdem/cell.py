@@ -63,7 +63,8 @@ class Cell:
     """What the force kernels need of the boundary."""
 
     periodic: int
-    """1: periodic cell (images, affine velocity, stress sums); 0: walls."""
+    """1: periodic cell, 0: walls; read by the leapfrog kernel (the contact kernels are
+    generated for one boundary, warpdem/contact/kernels.py)."""
     motion: wp.array(dtype=Vec3)
     """[0] the cell lengths L [m], [1] the deformation rate D per axis [1/s] (positive: the
     cell lengthens), [2] the lower corner c [m]: an array, so a step's values reach the
@@ -105,15 +106,31 @@ def add_fixed(sums: wp.array(dtype=wp.int64), index: int, value: Real, units: Re
 
 
 @wp.func
+def moment_diagonal(force: Vec3, arm: Vec3) -> Vec3:
+    """The diagonal of force (x) arm (xx, yy, zz) [N m]."""
+    return wp.cw_mul(force, arm)
+
+
+@wp.func
+def moment_shear(force: Vec3, arm: Vec3) -> Vec3:
+    """The symmetric off-diagonal part of force (x) arm (xy, xz, yz) [N m]."""
+    return Real(0.5) * Vec3(force[0] * arm[1] + force[1] * arm[0],
+                            force[0] * arm[2] + force[2] * arm[0],
+                            force[1] * arm[2] + force[2] * arm[1])
+
+
+@wp.func
+def add_stress(cell: Cell, diagonal: Vec3, shear: Vec3, sums: wp.array(dtype=wp.int64)):
+    """A symmetric tensor (its diagonal and xy, xz, yz parts) [N m] into the sums 0-5."""
+    for axis in range(3):
+        add_fixed(sums, axis, diagonal[axis], cell.stress_units)
+        add_fixed(sums, 3 + axis, shear[axis], cell.stress_units)
+
+
+@wp.func
 def add_moment(cell: Cell, force: Vec3, arm: Vec3, sums: wp.array(dtype=wp.int64)):
     """The symmetric part of force (x) arm [N m] into the stress sums 0-5."""
-    units = cell.stress_units
-    add_fixed(sums, 0, force[0] * arm[0], units)
-    add_fixed(sums, 1, force[1] * arm[1], units)
-    add_fixed(sums, 2, force[2] * arm[2], units)
-    add_fixed(sums, 3, Real(0.5) * (force[0] * arm[1] + force[1] * arm[0]), units)
-    add_fixed(sums, 4, Real(0.5) * (force[0] * arm[2] + force[2] * arm[0]), units)
-    add_fixed(sums, 5, Real(0.5) * (force[1] * arm[2] + force[2] * arm[1]), units)
+    add_stress(cell, moment_diagonal(force, arm), moment_shear(force, arm), sums)
 
 
 @wp.func
@@ -142,13 +159,8 @@ def add_sphere_stress(cell: Cell, force: Vec3, x: Vec3, m: Real, v: Vec3,
     velocity."""
     arm = x - cell.motion[2]
     mv = m * v
-    units = cell.stress_units
-    add_fixed(sums, 0, force[0] * arm[0] + mv[0] * v[0], units)
-    add_fixed(sums, 1, force[1] * arm[1] + mv[1] * v[1], units)
-    add_fixed(sums, 2, force[2] * arm[2] + mv[2] * v[2], units)
-    add_fixed(sums, 3, Real(0.5) * (force[0] * arm[1] + force[1] * arm[0]) + mv[0] * v[1], units)
-    add_fixed(sums, 4, Real(0.5) * (force[0] * arm[2] + force[2] * arm[0]) + mv[0] * v[2], units)
-    add_fixed(sums, 5, Real(0.5) * (force[1] * arm[2] + force[2] * arm[1]) + mv[1] * v[2], units)
+    add_stress(cell, moment_diagonal(force, arm) + moment_diagonal(mv, v),
+               moment_shear(force, arm) + moment_shear(mv, v), sums)
 
 
 @wp.kernel(enable_backward=False)

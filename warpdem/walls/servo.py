@@ -134,7 +134,7 @@ class WallServo:
         self.control[axis] = control
         self.coupling[axis] = value
         if control == AxisControl.VOLUME:
-            self.volume = float(np.prod(self.lengths))
+            self.volume = self.box_volume()
 
     def coupled_goals(self, stress: np.ndarray) -> None:
         """Goals of the MEAN_STRESS and B_VALUE axes from the axis stresses ``stress`` [Pa]."""
