@@ -8,7 +8,9 @@ import warp as wp
 
 from warpdem.cell import Cell, add_sphere_stress
 from warpdem.contact.laws import true_sign
-from warpdem.types import Real, Vec3
+from warpdem.types import MODULE_OPTIONS, Real, Vec3
+
+wp.set_module_options(MODULE_OPTIONS)
 
 
 @wp.func

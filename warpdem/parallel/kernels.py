@@ -4,7 +4,9 @@ for ghosts a rank sends to itself."""
 
 import warp as wp
 
-from warpdem.types import Real, Vec3
+from warpdem.types import MODULE_OPTIONS, Real, Vec3
+
+wp.set_module_options(MODULE_OPTIONS)
 
 
 @wp.kernel(enable_backward=False)
