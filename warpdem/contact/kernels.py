@@ -94,7 +94,10 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                     wall_sum: wp.array(dtype=wp.int64)) -> Vec3:
         """``force`` plus the pushes of the walls 0..5 = x-, x+, y-, y+, z-, z+ (frictionless
         planes, the law's wall force) on a sphere; adds each wall's force, stiffness and
-        contact count to the fixed-point sums (integer adds: exact and order-free)."""
+        contact count to the fixed-point sums (integer adds: exact and order-free). A
+        periodic cell has no walls: ``force`` unchanged."""
+        if wp.static(periodic):
+            return force
         out = force
         for w in range(6):
             axis = w // 2
