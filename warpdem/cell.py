@@ -43,7 +43,7 @@ contact stress that drives its servo (docs/periodic.md).
 import numpy as np
 import warp as wp
 
-from warpdem.types import MODULE_OPTIONS, Real, Vec3
+from warpdem.types import Real, Vec3
 
 BOUNDARIES = ("walls", "periodic")
 
@@ -56,8 +56,6 @@ TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 """Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
 FAR_WALL = 1e30
 """Wall position [m] handed to the force kernels in a periodic cell: no sphere reaches it."""
-
-wp.set_module_options(MODULE_OPTIONS)
 
 
 @wp.struct

@@ -36,7 +36,7 @@ import warp as wp
 from warpdem.cell import Cell, add_moment, add_row_stiffness, image_offset, pair_axis_stiffness
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
-from warpdem.types import MODULE_OPTIONS, Real, Vec3
+from warpdem.types import Real, Vec3
 
 
 @dataclass(frozen=True)
@@ -63,8 +63,6 @@ def kernels_for(law: ContactLaw, periodic: bool) -> LawKernels:
     if key not in _BUILT:
         _BUILT[key] = _build(law, bool(periodic))
     return _BUILT[key]
-
-wp.set_module_options(MODULE_OPTIONS)
 
 
 @wp.func
@@ -115,7 +113,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                 wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
         return out
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def wall_branch_forces(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
                            params: Params, wall_lo: Vec3, wall_hi: Vec3,
                            out: wp.array(dtype=Vec3)):
@@ -191,7 +189,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                 return owner
         return b
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
                 radius: wp.array(dtype=Real), image: wp.array(dtype=wp.vec3i),
@@ -239,7 +237,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             if wp.dot(push, push) > Real(0.0):
                 wp.atomic_add(force, a, push)
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def pair_forces(position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
                     image: wp.array(dtype=wp.vec3i),
@@ -275,7 +273,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def gather_forces(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
                       row_start: wp.array(dtype=wp.int32),
                       partner_count: wp.array(dtype=wp.int32),
@@ -316,7 +314,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             return Real(0.0)
         return wp.sqrt(c.normal * c.normal + wp.dot(c.tangential, c.tangential))
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def measure_contacts(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                          image: wp.array(dtype=wp.vec3i), self_row: wp.array(dtype=wp.int32),
                          cell: Cell,
@@ -341,7 +339,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                 wp.atomic_add(contact_number, a, 1)
                 wp.atomic_add(contact_number, target, 1)
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def measure_pairs(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec3i),
                       cell: Cell, radius: wp.array(dtype=Real),
                       partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
@@ -354,7 +352,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             pair_value[k] = magnitude(a, partner_row[k], k, position, image, cell, radius,
                                      params, history)
 
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def entry_forces(row: wp.array(dtype=wp.int32), partner: wp.array(dtype=wp.int32),
                      entry: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                      image: wp.array(dtype=wp.vec3i), cell: Cell,

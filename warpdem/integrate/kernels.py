@@ -8,9 +8,22 @@ import warp as wp
 
 from warpdem.cell import Cell, add_sphere_stress
 from warpdem.contact.laws import true_sign
-from warpdem.types import MODULE_OPTIONS, Real, Vec3
+from warpdem.types import Real, Vec3
 
-wp.set_module_options(MODULE_OPTIONS)
+
+def _cpu_compiler_flags() -> str:
+    """Warp's CPU flags (``wp.config.cpu_compiler_flags``; None means host features with
+    LLVM's defaults) plus ``-fno-slp-vectorize``. With LLVM's SLP vectoriser, which packs
+    pairs of this kernel's scalar float64 operations into 2-wide ones, the leapfrog of the
+    10,000-sphere bench took 215-234 us per step in some processes and 406-550 us in others
+    (every process that restored the saved sample, one fresh bench run of three; the cause
+    was not isolated), without it 200-245 us in every process measured (docs/performance.md).
+    It changes no result: the same IEEE operations either way."""
+    flags = wp.config.cpu_compiler_flags
+    return ("-march=native" if flags is None else flags) + " -fno-slp-vectorize"
+
+
+wp.set_module_options({"cpu_compiler_flags": _cpu_compiler_flags()})
 
 
 @wp.func

@@ -11,9 +11,7 @@ history of the previous list over by matching partner pids.
 
 import warp as wp
 
-from warpdem.types import MODULE_OPTIONS, Real, Vec3
-
-wp.set_module_options(MODULE_OPTIONS)
+from warpdem.types import Real, Vec3
 
 
 @wp.struct
@@ -154,7 +152,7 @@ def compact_pairs_for(history_type) -> wp.Kernel:
 
 
 def _compact_pairs(History):
-    @wp.kernel(enable_backward=False, module="unique", module_options=MODULE_OPTIONS)
+    @wp.kernel(enable_backward=False, module="unique")
     def compact_pairs(
         build_row: wp.array2d(dtype=wp.int32),
         build_pid: wp.array2d(dtype=wp.int64),

@@ -4,9 +4,7 @@ for ghosts a rank sends to itself."""
 
 import warp as wp
 
-from warpdem.types import MODULE_OPTIONS, Real, Vec3
-
-wp.set_module_options(MODULE_OPTIONS)
+from warpdem.types import Real, Vec3
 
 
 @wp.kernel(enable_backward=False)
