@@ -87,15 +87,30 @@ def cell_struct(periodic: bool, motion: wp.array, stress_resolution: float,
     return cell
 
 
+IMAGE_BIAS = wp.constant(512)
+"""Bias of each axis' image difference in a packed code (10 bits per axis)."""
+
+SAME_IMAGE = wp.constant(IMAGE_BIAS * (1 + (1 << 10) + (1 << 20)))
+"""The code of a pair whose two rows have the same image on every axis (the common case)."""
+
+
 @wp.func
-def image_offset(image_a: wp.vec3i, image_b: wp.vec3i, length: Vec3) -> Vec3:
-    """(k_b - k_a) L [m]: the offset of b's image from b as seen from a (zero, and not
-    computed, when the images agree: the common case)."""
-    if image_a[0] == image_b[0] and image_a[1] == image_b[1] and image_a[2] == image_b[2]:
+def image_code(difference: wp.vec3i) -> int:
+    """One int32 for an image difference k_b - k_a (10 bits per axis, |k| < IMAGE_BIAS;
+    ``image_shift`` unpacks it)."""
+    return ((difference[0] + IMAGE_BIAS) | ((difference[1] + IMAGE_BIAS) << 10)
+            | ((difference[2] + IMAGE_BIAS) << 20))
+
+
+@wp.func
+def image_shift(code: int, length: Vec3) -> Vec3:
+    """(k_b - k_a) L [m] of a packed image difference (``image_codes``): the offset of b's
+    image from b as seen from a; zero, and not computed, for SAME_IMAGE."""
+    if code == SAME_IMAGE:
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
-    return Vec3(Real(image_b[0] - image_a[0]) * length[0],
-                Real(image_b[1] - image_a[1]) * length[1],
-                Real(image_b[2] - image_a[2]) * length[2])
+    return Vec3(Real((code & 1023) - IMAGE_BIAS) * length[0],
+                Real(((code >> 10) & 1023) - IMAGE_BIAS) * length[1],
+                Real(((code >> 20) & 1023) - IMAGE_BIAS) * length[2])
 
 
 @wp.func
@@ -185,6 +200,23 @@ def remap_affine(remap: wp.array(dtype=Vec3), owned_count: int,
     position[i] = new_lower + wp.cw_mul(position[i] - old_lower, scale)
     if i < owned_count:
         position_ref[i] = new_lower + wp.cw_mul(position_ref[i] - old_lower, scale)
+
+
+@wp.kernel(enable_backward=False)
+def resolve_images(row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
+                   image: wp.array(dtype=wp.vec3i), self_row: wp.array(dtype=wp.int32),
+                   partner_row: wp.array(dtype=wp.int32), entry_image: wp.array(dtype=wp.int32)):
+    """After a build, per row a: each entry's image code k_b - k_a, and an entry whose partner
+    b is an image of a sphere owned here (``self_row[b]`` >= 0) pointed to that sphere's row
+    (warpdem/neighbor/pairs.py)."""
+    a = wp.tid()
+    e0 = row_start[a]
+    for k in range(e0, e0 + partner_count[a]):
+        b = partner_row[k]
+        entry_image[k] = image_code(image[b] - image[a])
+        owner = self_row[b]
+        if owner >= 0:
+            partner_row[k] = owner
 
 
 @wp.kernel(enable_backward=False)

@@ -26,8 +26,8 @@ def measure_contacts(sim) -> None:
     outputs = [p.contact_force_sum, p.contact_number]
     if sim.pair_gather:
         wp.launch(sim.kernels.measure_pairs, dim=p.total_count,
-                  inputs=[p.position, p.image, sim.cell_constants(), p.radius, *lists, sim.params,
-                          history],
+                  inputs=[p.position, nl.entry_image, sim.cell_constants(), p.radius, *lists,
+                          sim.params, history],
                   outputs=[nl.pair_value], device=sim.device)
         wp.launch(gather_contacts, dim=p.owned_count,
                   inputs=[nl.row_start, nl.partner_count, nl.incoming_start, nl.incoming_count,
@@ -37,8 +37,8 @@ def measure_contacts(sim) -> None:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
         wp.launch(sim.kernels.measure_contacts, dim=nl.visit.shape[0],
-                  inputs=[nl.visit, p.position, p.image, p.self_row, sim.cell_constants(), p.radius,
-                          *lists, p.owned_count, sim.params, history],
+                  inputs=[nl.visit, p.position, nl.entry_image, sim.cell_constants(), p.radius,
+                          *lists, sim.params, history],
                   outputs=outputs, device=sim.device)
 
 
@@ -111,7 +111,8 @@ def touching_pairs(sim) -> dict:
                   inputs=[wp.array(rows.astype(np.int32), device=device),
                           wp.array(partner.astype(np.int32), device=device),
                           wp.array(entry.astype(np.int32), device=device), p.position,
-                          p.image, sim.cell_constants(), p.radius, sim.params, nl.current.history],
+                          nl.entry_image, sim.cell_constants(), p.radius, sim.params,
+                          nl.current.history],
                   outputs=[normal, tangential, force, branch], device=device)
     touching = normal.numpy() > 0
     return {"row": rows[touching], "partner": partner[touching], "entry": entry[touching],

@@ -22,7 +22,9 @@ the decomposition. Two ways give exactly that sum:
   the scatter on the CPU (same additions in the same order; tested).
 
 In a periodic cell (warpdem/cell.py) the branch vector of a pair adds the image offset
-(k_b - k_a) L and b's velocity the cell's affine part D d; the owned row of each pair's
+(k_b - k_a) L (the entry's packed image difference, ``entry_image`` of the neighbour list; a
+partner that images a sphere owned here is that sphere's row) and b's velocity the cell's
+affine part D d; the owned row of each pair's
 lower-pid sphere adds the pair's stiffness terms and, for a pair through a face, its
 f_b (x) (k_b - k_a) L to the cell sums (the rest of the contact stress is summed per sphere by
 the leapfrog kernel). The kernels are generated for one boundary (``kernels_for``): the
@@ -33,7 +35,7 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from warpdem.cell import Cell, add_moment, add_row_stiffness, image_offset, pair_axis_stiffness
+from warpdem.cell import Cell, add_moment, add_row_stiffness, image_shift, pair_axis_stiffness
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.types import Real, Vec3
@@ -132,17 +134,11 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         out[i] = total
 
     @wp.func
-    def row_image(a: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> wp.vec3i:
-        """Row a's image (read only in a periodic cell)."""
+    def offset(k: int, entry_image: wp.array(dtype=wp.int32), cell: Cell) -> Vec3:
+        """The offset (k_b - k_a) L of entry k's partner image [m] (its code from the build,
+        warpdem/neighbor/pairs.py); zero with walls."""
         if wp.static(periodic):
-            return image[a]
-        return wp.vec3i(0, 0, 0)
-
-    @wp.func
-    def offset(image_a: wp.vec3i, b: int, image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
-        """The offset (k_b - k_a) L of b's image [m]; zero with walls."""
-        if wp.static(periodic):
-            return image_offset(image_a, image[b], cell.motion[0])
+            return image_shift(entry_image[k], cell.motion[0])
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
 
     @wp.func
@@ -162,10 +158,11 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             add_moment(cell, force_b, shift, cell_sum)
 
     @wp.func
-    def branch(a: int, b: int, position: wp.array(dtype=Vec3),
-               image: wp.array(dtype=wp.vec3i), cell: Cell) -> Vec3:
-        """The branch vector from a's centre to b's (b's image in a periodic cell) [m]."""
-        return shifted(position[b] - position[a], offset(row_image(a, image, cell), b, image, cell))
+    def branch(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
+               entry_image: wp.array(dtype=wp.int32), cell: Cell) -> Vec3:
+        """The branch vector from a's centre to that of its partner b in entry k (b's image in
+        a periodic cell) [m]."""
+        return shifted(position[b] - position[a], offset(k, entry_image, cell))
 
     @wp.func
     def evaluate(a: int, b: int, k: int, d: Vec3, v_a: Vec3,
@@ -179,22 +176,12 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             v_b = v_b + wp.cw_mul(cell.motion[1], d)
         return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
 
-    @wp.func
-    def receiver(b: int, self_row: wp.array(dtype=wp.int32), owned_count: int, cell: Cell) -> int:
-        """The row that takes partner b's share: b, or in a periodic cell the owned row of
-        the sphere of which b is an image on this rank (that image lists no pairs)."""
-        if wp.static(periodic) and b >= owned_count:
-            owner = self_row[b]
-            if owner >= 0:
-                return owner
-        return b
-
     @wp.kernel(enable_backward=False, module="unique")
     def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                radius: wp.array(dtype=Real), image: wp.array(dtype=wp.vec3i),
-                self_row: wp.array(dtype=wp.int32), partner_row: wp.array(dtype=wp.int32),
+                radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                 row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
+                entry_image: wp.array(dtype=wp.int32),
                 owned_count: int, params: Params, cell: Cell, wall_lo: Vec3, wall_hi: Vec3,
                 force_resolution: Real, stiffness_resolution: Real,
                 history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
@@ -206,22 +193,20 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         e0 = row_start[a]
         x_a = position[a]
         v_a = velocity[a]
-        image_a = row_image(a, image, cell)
         stress_sums = wp.static(periodic) and a < owned_count
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(image_a, b, image, cell)
+            shift = offset(k, entry_image, cell)
             d = shifted(position[b] - x_a, shift)
             pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
                             history)
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
-                target = receiver(b, self_row, owned_count, cell)
-                wp.atomic_add(force, target, pair.force)
-                wp.atomic_add(torque, target, pair.torque_b)
+                wp.atomic_add(force, b, pair.force)
+                wp.atomic_add(torque, b, pair.torque_b)
                 if stress_sums:
                     stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                 pair.overlap)
@@ -240,9 +225,9 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
     @wp.kernel(enable_backward=False, module="unique")
     def pair_forces(position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                    image: wp.array(dtype=wp.vec3i),
                     partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
-                    partner_count: wp.array(dtype=wp.int32), owned_count: int,
+                    partner_count: wp.array(dtype=wp.int32),
+                    entry_image: wp.array(dtype=wp.int32), owned_count: int,
                     params: Params, cell: Cell,
                     history: wp.array(dtype=History), pair_force: wp.array(dtype=Vec3),
                     pair_torque_a: wp.array(dtype=Vec3), pair_torque_b: wp.array(dtype=Vec3),
@@ -253,13 +238,12 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         e0 = row_start[a]
         x_a = position[a]
         v_a = velocity[a]
-        image_a = row_image(a, image, cell)
         stress_sums = wp.static(periodic) and a < owned_count
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(image_a, b, image, cell)
+            shift = offset(k, entry_image, cell)
             d = shifted(position[b] - x_a, shift)
             pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
                             history)
@@ -305,22 +289,22 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
 
     @wp.func
     def magnitude(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
-                  image: wp.array(dtype=wp.vec3i), cell: Cell,
+                  entry_image: wp.array(dtype=wp.int32), cell: Cell,
                   radius: wp.array(dtype=Real), params: Params,
                   history: wp.array(dtype=History)) -> Real:
         """|F_n n + F_s| [N] of entry k; 0 if open (a touching pair has F_n > 0)."""
-        c = forces_law(a, b, k, branch(a, b, position, image, cell), radius, params, history)
+        c = forces_law(a, b, k, branch(a, b, k, position, entry_image, cell), radius, params,
+                       history)
         if c.normal <= Real(0.0):
             return Real(0.0)
         return wp.sqrt(c.normal * c.normal + wp.dot(c.tangential, c.tangential))
 
     @wp.kernel(enable_backward=False, module="unique")
     def measure_contacts(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
-                         image: wp.array(dtype=wp.vec3i), self_row: wp.array(dtype=wp.int32),
-                         cell: Cell,
+                         entry_image: wp.array(dtype=wp.int32), cell: Cell,
                          radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
                          row_start: wp.array(dtype=wp.int32),
-                         partner_count: wp.array(dtype=wp.int32), owned_count: int,
+                         partner_count: wp.array(dtype=wp.int32),
                          params: Params, history: wp.array(dtype=History),
                          contact_force_sum: wp.array(dtype=Real),
                          contact_number: wp.array(dtype=wp.int32)):
@@ -331,16 +315,15 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         e0 = row_start[a]
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            value = magnitude(a, b, k, position, image, cell, radius, params, history)
+            value = magnitude(a, b, k, position, entry_image, cell, radius, params, history)
             if value > Real(0.0):
-                target = receiver(b, self_row, owned_count, cell)
                 wp.atomic_add(contact_force_sum, a, value)
-                wp.atomic_add(contact_force_sum, target, value)
+                wp.atomic_add(contact_force_sum, b, value)
                 wp.atomic_add(contact_number, a, 1)
-                wp.atomic_add(contact_number, target, 1)
+                wp.atomic_add(contact_number, b, 1)
 
     @wp.kernel(enable_backward=False, module="unique")
-    def measure_pairs(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec3i),
+    def measure_pairs(position: wp.array(dtype=Vec3), entry_image: wp.array(dtype=wp.int32),
                       cell: Cell, radius: wp.array(dtype=Real),
                       partner_row: wp.array(dtype=wp.int32), row_start: wp.array(dtype=wp.int32),
                       partner_count: wp.array(dtype=wp.int32), params: Params,
@@ -349,13 +332,13 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         a = wp.tid()
         e0 = row_start[a]
         for k in range(e0, e0 + partner_count[a]):
-            pair_value[k] = magnitude(a, partner_row[k], k, position, image, cell, radius,
-                                     params, history)
+            pair_value[k] = magnitude(a, partner_row[k], k, position, entry_image, cell, radius,
+                                      params, history)
 
     @wp.kernel(enable_backward=False, module="unique")
     def entry_forces(row: wp.array(dtype=wp.int32), partner: wp.array(dtype=wp.int32),
                      entry: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
-                     image: wp.array(dtype=wp.vec3i), cell: Cell,
+                     entry_image: wp.array(dtype=wp.int32), cell: Cell,
                      radius: wp.array(dtype=Real), params: Params,
                      history: wp.array(dtype=History), normal: wp.array(dtype=Real),
                      tangential: wp.array(dtype=Real), force_b: wp.array(dtype=Vec3),
@@ -363,7 +346,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         """Normal force, |tangential force| [N], the force on the partner [N] and the branch
         vector [m] of the listed entries (VTU output, contact stress)."""
         i = wp.tid()
-        d = branch(row[i], partner[i], position, image, cell)
+        d = branch(row[i], partner[i], entry[i], position, entry_image, cell)
         c = forces_law(row[i], partner[i], entry[i], d, radius, params, history)
         normal[i] = c.normal
         tangential[i] = wp.length(c.tangential)
@@ -383,13 +366,13 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
     (its wall_lo / wall_hi are set before each launch); the launches that read the pairs
     take ``cell`` (set before each launch in a periodic cell, warpdem/cell.py)."""
     history = nl.current.history
-    lists = [nl.partner_row, nl.row_start, nl.partner_count]
+    lists = [nl.partner_row, nl.row_start, nl.partner_count, nl.entry_image]
     if gather:
         pairs = [nl.pair_force, nl.pair_torque_a, nl.pair_torque_b]
         return [
             wp.launch(kernels.pair_forces, dim=p.total_count,
-                      inputs=[p.position, p.velocity, p.angular_velocity, p.radius, p.image,
-                              *lists, p.owned_count, params, cell],
+                      inputs=[p.position, p.velocity, p.angular_velocity, p.radius, *lists,
+                              p.owned_count, params, cell],
                       outputs=[history] + pairs + [cell_sum], device=p.device,
                       record_cmd=True),
             wp.launch(kernels.gather_forces, dim=p.owned_count,
@@ -400,8 +383,7 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
         ]
     return [wp.launch(kernels.scatter, dim=nl.visit.shape[0],
                       inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                              p.image, p.self_row, *lists, p.owned_count, params, cell,
-                              *walls],
+                              *lists, p.owned_count, params, cell, *walls],
                       outputs=[history, p.force, p.torque, wall_sum, cell_sum],
                       device=p.device, record_cmd=True)]
 

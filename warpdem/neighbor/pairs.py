@@ -6,8 +6,9 @@ Invariants:
   so every pair touching an owned particle before the next rebuild is listed once, provided
   the largest displacement plus the largest radius growth since the build stays below skin / 2.
   A ghost that is a periodic image of a sphere this rank owns (``self_row`` >= 0) lists
-  nothing: the owned row's pairs cover it, and what its partners give it goes to the owned
-  row (warpdem/contact/kernels.py), bit for bit what its own list would give (warpdem/cell.py).
+  nothing: the owned row's pairs cover it, and the entries that list it point to the owned
+  row after the build (each with its image difference, ``entry_image``), so what its partners
+  give it goes to the owned row, bit for bit what its own list would give (warpdem/cell.py).
 - Storage: row i's pairs are the entries [start[i], start[i] + count[i]) of flat entry arrays
   (partner row, partner pid, and the contact law's history block: a Warp vector of float64
   per entry, whose layout only the law knows, warpdem/contact/model.py); after a
@@ -33,6 +34,7 @@ import numpy as np
 import warp as wp
 from mpi4py import MPI
 
+from warpdem.cell import IMAGE_BIAS, SAME_IMAGE, resolve_images
 from warpdem.neighbor import kernels
 from warpdem.state import Particles, grow_capacity
 from warpdem.types import Real, Vec3
@@ -180,6 +182,9 @@ class NeighborList:
         self.build_pid = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
         self.visit = wp.zeros(0, dtype=wp.int32, device=device)
+        self.entry_image = wp.full(1, SAME_IMAGE, dtype=wp.int32, device=device)
+        """Per entry, the packed image difference k_b - k_a of its two rows (a periodic cell;
+        warpdem/cell.py ``image_codes``); one unread element with walls."""
         self.reserve(capacity, self.slots)
 
     @property
@@ -248,7 +253,9 @@ class NeighborList:
 
         ``lower``/``upper`` bound the rows (subdomain plus halo); rows outside are clamped into
         edge cells, which keeps the search complete. ``positions``: where the rows lie, if not
-        their positions (the image positions of a periodic cell, warpdem/cell.py).
+        their positions (the image positions of a periodic cell, warpdem/cell.py); then each
+        entry also gets its image code, and an entry whose partner is an image of a sphere
+        owned here points to that sphere's row (``_resolve_images``).
         """
         position = particles.position if positions is None else positions
         total = particles.total_count
@@ -308,6 +315,8 @@ class NeighborList:
         self.current, self.spare = new, old
         self.rows = total
         self._self_row = particles.host("self_row").copy()
+        if positions is not None:
+            self._resolve_images(particles, total)
         # images of spheres owned here list nothing: the force kernel skips their rows
         self.visit = wp.array(order[self._self_row[order] < 0], dtype=wp.int32,
                               device=self.device)
@@ -316,14 +325,28 @@ class NeighborList:
         self.builds += 1
         self.version += 1
 
+    def _resolve_images(self, particles: Particles, total: int) -> None:
+        """A periodic cell: each entry's image code (``entry_image``), and each entry whose
+        partner is an image of a sphere owned here pointed to that sphere's row: the kernels
+        read the sphere's state and give it its share there (the image row holds the same
+        values and is not refreshed, warpdem/parallel/domain.py)."""
+        store = self.current
+        image = particles.host("image", slice(0, total))
+        if len(image) and np.abs(image).max() >= IMAGE_BIAS // 2:
+            # a sphere this many cells from where it started: the packed differences would wrap
+            raise ValueError("a sphere's periodic image index exceeds the packed range")
+        if self.entry_image.shape[0] < store.used:
+            self.entry_image = wp.full(grow_capacity(store.used, self.entry_image.shape[0]),
+                                       SAME_IMAGE, dtype=wp.int32, device=self.device)
+        wp.launch(resolve_images, dim=total,
+                  inputs=[store.start, store.count, particles.image, particles.self_row],
+                  outputs=[store.partner_row, self.entry_image], device=self.device)
+
     def _index_incoming(self, total: int) -> None:
         """Gather form: row j's incoming entries (the pairs that lower-pid rows list with j),
         ascending in the listing row's pid, and room for per-entry results."""
         used = self.current.used
         partner = self.current.partner_row.numpy()[:used]
-        # an entry with a periodic image of a sphere owned here counts for that sphere
-        target = self._self_row[partner]
-        partner = np.where(target >= 0, target, partner)
         # entries lie in ascending pid of their row, so a stable sort keeps that order
         entry = np.argsort(partner, kind="stable").astype(np.int32)
         count = np.bincount(partner, minlength=total).astype(np.int32)

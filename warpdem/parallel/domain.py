@@ -76,9 +76,10 @@ class HaloLink:
 
 @dataclass
 class HaloStage:
-    """One stage of the ghost refresh: first one row-to-row copy of the ghosts that image this
-    rank's own rows (the links to itself of this and earlier axes that no message came between,
-    each ghost copied straight from the row it finally images), then the messages of one axis."""
+    """One stage of the ghost refresh: first one row-to-row copy of the ghosts this rank sent
+    itself that image a ghost it received (the links to itself of this and earlier axes that no
+    message came between, each ghost copied straight from the row it finally images; images of
+    owned rows are read through those rows and need no copy), then the messages of one axis."""
 
     copy: object
     """Recorded copy launch, or None."""
@@ -334,8 +335,12 @@ class Domain:
                     continue
                 if dest == me and source == me:
                     root[recv_rows] = root[rows]
-                    if len(recv_rows):
-                        copies.append(np.asarray(recv_rows, dtype=np.int32))
+                    # an image of an owned sphere is read through that sphere's row by the
+                    # contact kernels (warpdem/contact/kernels.py, owner_row): no copy
+                    imaged = np.asarray(recv_rows, dtype=np.int32)
+                    imaged = imaged[root[imaged] >= particles.owned_count]
+                    if len(imaged):
+                        copies.append(imaged)
                     continue
                 # rows of one entry travel one way (down, then up, per axis): tag = that way
                 tag = len(links)
@@ -362,7 +367,8 @@ class Domain:
         axis, pack kernels, both directions' messages (9 floats per row) in flight together,
         then unpack kernels; the next axis forwards what this one received. The ghosts a rank
         sends itself are copied row to row, no message (the same values arrive), in one
-        launch per run of axes without messages."""
+        launch per run of axes without messages; those that image an owned sphere are not
+        copied at all (the contact kernels read that sphere's row)."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
         for stage in self._refresh_plan:
