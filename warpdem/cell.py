@@ -104,7 +104,7 @@ def image_code(difference: wp.vec3i) -> int:
 
 @wp.func
 def image_shift(code: int, length: Vec3) -> Vec3:
-    """(k_b - k_a) L [m] of a packed image difference (``image_codes``): the offset of b's
+    """(k_b - k_a) L [m] of a packed image difference (``image_code``): the offset of b's
     image from b as seen from a; zero, and not computed, for SAME_IMAGE."""
     if code == SAME_IMAGE:
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
