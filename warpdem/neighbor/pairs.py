@@ -184,7 +184,8 @@ class NeighborList:
         self.visit = wp.zeros(0, dtype=wp.int32, device=device)
         self.entry_image = wp.full(1, SAME_IMAGE, dtype=wp.int32, device=device)
         """Per entry, the packed image difference k_b - k_a of its two rows (a periodic cell;
-        warpdem/cell.py ``image_codes``); one unread element with walls."""
+        warpdem/cell.py ``image_code``, set by ``_resolve_images``); one unread element with
+        walls."""
         self.reserve(capacity, self.slots)
 
     @property

@@ -335,8 +335,8 @@ class Domain:
                     continue
                 if dest == me and source == me:
                     root[recv_rows] = root[rows]
-                    # an image of an owned sphere is read through that sphere's row by the
-                    # contact kernels (warpdem/contact/kernels.py, owner_row): no copy
+                    # an image of an owned sphere is read through that sphere's row: the
+                    # build points its entries there (warpdem/cell.py resolve_images): no copy
                     imaged = np.asarray(recv_rows, dtype=np.int32)
                     imaged = imaged[root[imaged] >= particles.owned_count]
                     if len(imaged):
