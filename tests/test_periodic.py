@@ -162,6 +162,17 @@ def love_weber(sim) -> np.ndarray:
     return 0.5 * (moment.sum(axis=0) + moment.sum(axis=0).T) / float(np.prod(sim.walls.lengths))
 
 
+def jittered_lattice(seed: int):
+    """A 5 x 5 x 5 lattice packed through every face, jittered (positions, radii)."""
+    rng = np.random.default_rng(seed)
+    n = 5
+    spacing = L / n
+    grid = (np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
+            + 0.5) * spacing - L / 2
+    positions = grid + rng.normal(0.0, 0.02 * spacing, grid.shape)
+    return positions, 0.5 * spacing * rng.uniform(1.01, 1.06, len(positions))
+
+
 def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     """The cell sums take the contact stress as sum F_i (x) (x_i - c) over spheres plus
     f_b (x) (k_b - k_a) L over the pairs through a face (warpdem/cell.py); on a jittered
@@ -170,15 +181,10 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     alone (``compute_forces``) and after one step (contacts at the step's start plus the
     kinetic m v (x) v); the fixed-point unit is 2^-40 of a typical f |d|, the float sums
     round at 1e-16 of |F_i| L: 1e-9 of the stress is far above both."""
-    rng = np.random.default_rng(3)
-    n = 5
-    spacing = L / n
-    grid = (np.stack(np.meshgrid(*[np.arange(n)] * 3, indexing="ij"), -1).reshape(-1, 3)
-            + 0.5) * spacing - L / 2
-    positions = grid + rng.normal(0.0, 0.02 * spacing, grid.shape)
+    positions, radii = jittered_lattice(3)
+    rng = np.random.default_rng(30)
     moved = rng.random(len(positions)) < 0.2
     positions[moved] += L * rng.choice([-1.0, 1.0], size=(moved.sum(), 3))
-    radii = 0.5 * spacing * rng.uniform(1.01, 1.06, len(positions))
     sim = scene(positions, radii, **CELL, friction_angle_deg=30.0, stiffness_ratio=0.5)
     sim.rebuild()
     sim.compute_forces()
@@ -186,12 +192,41 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     assert np.count_nonzero(np.diag(expected)) == 3
     scale = np.abs(expected).max()
     assert np.allclose(sim.cell_stress, expected, rtol=0.0, atol=1e-9 * scale)
+    sim.cell_shear_stress = True
     sim.step(1)
     v = sim.owned("velocity")
     kinetic = (sim.owned("mass")[:, None, None] * v[:, :, None] * v[:, None, :]).sum(axis=0)
     assert np.abs(kinetic).max() > 0.0
     total = expected + kinetic / float(np.prod(sim.walls.lengths))
     assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)
+
+
+def test_steps_take_the_stiffness_every_fifth_step_and_the_shear_stress_where_asked():
+    """The cell's stiffness sums are taken at steps 0, 5, 10, ... (warpdem/cell.py,
+    CELL_STIFFNESS_INTERVAL) and held in between; the off-diagonal stress only with
+    ``cell_shear_stress`` (NaN otherwise). Neither changes a bit of the motion or of the
+    diagonal stress."""
+    positions, radii = jittered_lattice(4)
+    runs = []
+    for shear in (False, True):
+        sim = scene(positions, radii, **CELL, friction_angle_deg=30.0, stiffness_ratio=0.5)
+        sim.cell_shear_stress = shear
+        stiffness, diagonal, off_diagonal = [], [], []
+        for _ in range(12):
+            sim.step(1)
+            stiffness.append(sim.cell_stiffness.copy())
+            diagonal.append(np.diag(sim.cell_stress).copy())
+            off_diagonal.append(sim.cell_stress[0, 1])
+        runs.append((np.array(stiffness), np.array(diagonal), np.array(off_diagonal),
+                     sim.owned("position")))
+    (stiffness, diagonal, off_diagonal, position), shear_run = runs
+    assert np.isnan(off_diagonal).all() and np.isfinite(shear_run[2]).all()
+    assert np.array_equal(diagonal, shear_run[1]) and np.array_equal(position, shear_run[3])
+    assert np.array_equal(stiffness, shear_run[0])
+    # row k: after the step counted k from 0; a new value at 0, 5 and 10 only
+    assert (stiffness > 0.0).all()
+    changed = [k for k in range(1, 12) if not np.array_equal(stiffness[k], stiffness[k - 1])]
+    assert changed == [5, 10]
 
 
 def test_cell_sums_of_a_version_5_checkpoint_fold_their_kinetic_part():

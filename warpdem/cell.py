@@ -17,8 +17,8 @@ contact stress that drives its servo (docs/periodic.md).
   row's evaluation of each pair is bit for bit the image's, so the partner's share goes to
   the owned row and each pair is evaluated once on that rank.
 - Velocities are fluctuations about the cell's homogeneous motion. After the cell lengths
-  change from L to L', every row is remapped affinely, x <- lower' + (x - lower) L' / L (as
-  LAMMPS ``fix deform remap x``); the relative velocity of a pair adds the affine part D d,
+  change from L to L', every row that is read (not the image rows above) is remapped
+  affinely, x <- lower' + (x - lower) L' / L (as LAMMPS ``fix deform remap x``); the relative velocity of a pair adds the affine part D d,
   D = (L' / L - 1) / dt per axis (the velocity gradient term of YADE's Cell). So the damping
   acts on the fluctuations only, and a cell at rest on its own lattice has zero velocities.
 - Stress (compression positive): sigma = (1/V) (sum over contacts of f_b (x) d + sum over
@@ -38,6 +38,13 @@ contact stress that drives its servo (docs/periodic.md).
   six walls with force sigma_ii A_i and stiffness 2 K_i A_i / L_i,
   K_i = (1/V) sum k_n d_i^4 / |d|^2 (dsigma_ii / deps_ii of an affine strain, k_n = F_n / u
   the secant normal stiffness).
+- What a step sums (``Cell.wanted``): the diagonal stress and the touching pairs every step
+  (the servo's error and the records); the stiffness, the servo's gain only, every
+  CELL_STIFFNESS_INTERVAL steps, held in between (YADE's PeriTriaxController takes stress
+  and stiffness every ``globUpdate`` = 5 steps); the off-diagonal stress only where asked
+  (``Simulation.cell_shear_stress``: no control or record reads it today). The stiffness
+  sums cost about 60 us and the off-diagonal ones about 70 us of a 2.3 ms step on 10,000
+  spheres (docs/performance.md).
 """
 
 import numpy as np
@@ -54,6 +61,9 @@ in ``Cell``."""
 CELL_FIXED_POINT_BITS = 40
 TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 """Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
+CELL_STIFFNESS_INTERVAL = 5
+"""Steps between the stiffness sums (6-8) of the cell; a step counted from 0 whose count is a
+multiple of it takes them, and so does any step while the held ones are all zero."""
 FAR_WALL = 1e30
 """Wall position [m] handed to the force kernels in a periodic cell: no sphere reaches it."""
 
@@ -73,15 +83,21 @@ class Cell:
     """Fixed-point units per N m of the stress sums (1 / their resolution)."""
     stiffness_units: Real
     """Fixed-point units per N m of the stiffness sums (1 / their resolution)."""
+    wanted: wp.array(dtype=wp.int32)
+    """What this step sums beyond the diagonal stress and the touching pairs: [0] 1 for the
+    stiffness sums 6-8, [1] 1 for the off-diagonal stress sums 3-5 (an array, set per
+    step)."""
 
 
-def cell_struct(periodic: bool, motion: wp.array, stress_resolution: float,
+def cell_struct(periodic: bool, motion: wp.array, wanted: wp.array, stress_resolution: float,
                 stiffness_resolution: float) -> Cell:
-    """The Cell of a run: ``motion`` the (3,) Vec3 array of lengths, rate and corner; the
-    resolutions are the fixed-point units [N m] (0 before a sample is loaded: no sums then)."""
+    """The Cell of a run: ``motion`` the (3,) Vec3 array of lengths, rate and corner,
+    ``wanted`` the (2,) int32 array of the step's optional sums; the resolutions are the
+    fixed-point units [N m] (0 before a sample is loaded: no sums then)."""
     cell = Cell()
     cell.periodic = 1 if periodic else 0
     cell.motion = motion
+    cell.wanted = wanted
     cell.stress_units = 1.0 / stress_resolution if stress_resolution > 0.0 else 0.0
     cell.stiffness_units = 1.0 / stiffness_resolution if stiffness_resolution > 0.0 else 0.0
     return cell
@@ -136,15 +152,18 @@ def moment_shear(force: Vec3, arm: Vec3) -> Vec3:
 
 @wp.func
 def add_stress(cell: Cell, diagonal: Vec3, shear: Vec3, sums: wp.array(dtype=wp.int64)):
-    """A symmetric tensor (its diagonal and xy, xz, yz parts) [N m] into the sums 0-5."""
+    """A symmetric tensor (its diagonal and xy, xz, yz parts) [N m] into the sums 0-2 and,
+    where the step wants them, 3-5."""
     for axis in range(3):
         add_fixed(sums, axis, diagonal[axis], cell.stress_units)
-        add_fixed(sums, 3 + axis, shear[axis], cell.stress_units)
+    if cell.wanted[1] == 1:
+        for axis in range(3):
+            add_fixed(sums, 3 + axis, shear[axis], cell.stress_units)
 
 
 @wp.func
 def add_moment(cell: Cell, force: Vec3, arm: Vec3, sums: wp.array(dtype=wp.int64)):
-    """The symmetric part of force (x) arm [N m] into the stress sums 0-5."""
+    """The symmetric part of force (x) arm [N m] into the stress sums (``add_stress``)."""
     add_stress(cell, moment_diagonal(force, arm), moment_shear(force, arm), sums)
 
 
@@ -158,18 +177,20 @@ def pair_axis_stiffness(d: Vec3, normal_force: Real, overlap: Real) -> Vec3:
 @wp.func
 def add_row_stiffness(cell: Cell, stiffness: Vec3, touching: int,
                       sums: wp.array(dtype=wp.int64)):
-    """One owned row's stiffness terms (summed in the row's order, ascending partner pid,
-    the same on every decomposition) and touching pairs into the sums 6-9."""
-    for axis in range(3):
-        add_fixed(sums, 6 + axis, stiffness[axis], cell.stiffness_units)
+    """One owned row's touching pairs into the sum 9 and, where the step wants them, its
+    stiffness terms (summed in the row's order, ascending partner pid, the same on every
+    decomposition) into 6-8."""
+    if cell.wanted[0] == 1:
+        for axis in range(3):
+            add_fixed(sums, 6 + axis, stiffness[axis], cell.stiffness_units)
     wp.atomic_add(sums, 9, wp.int64(touching))
 
 
 @wp.func
 def add_sphere_stress(cell: Cell, force: Vec3, x: Vec3, m: Real, v: Vec3,
                       sums: wp.array(dtype=wp.int64)):
-    """One owned sphere's F (x) (x - c) + m v (x) v into the sums 0-5 (see the module notes;
-    one fixed-point term per component); called by the leapfrog kernel
+    """One owned sphere's F (x) (x - c) + m v (x) v into the stress sums (``add_stress``; one
+    fixed-point term per component); called by the leapfrog kernel
     (warpdem/integrate/kernels.py) with the position the forces were taken at and the new
     velocity."""
     arm = x - cell.motion[2]
@@ -181,25 +202,32 @@ def add_sphere_stress(cell: Cell, force: Vec3, x: Vec3, m: Real, v: Vec3,
 @wp.kernel(enable_backward=False)
 def sphere_moments(force: wp.array(dtype=Vec3), position: wp.array(dtype=Vec3), cell: Cell,
                    sums: wp.array(dtype=wp.int64)):
-    """F (x) (x - c) of every owned row into the sums 0-5: the spheres' part of the contact
-    stress when forces are taken without a step (``Simulation.compute_forces``)."""
+    """F (x) (x - c) of every owned row into the stress sums (``add_stress``): the spheres'
+    part of the contact stress when forces are taken without a step
+    (``Simulation.compute_forces``)."""
     i = wp.tid()
     add_moment(cell, force[i], position[i] - cell.motion[2], sums)
 
 
 @wp.kernel(enable_backward=False)
 def remap_affine(remap: wp.array(dtype=Vec3), owned_count: int,
-                 position: wp.array(dtype=Vec3), position_ref: wp.array(dtype=Vec3)):
-    """x <- new_lower + (x - old_lower) * scale on every row, ``remap`` = [old_lower,
-    new_lower, scale]; the owned rows' build references too, so the displacement since the
-    build stays the fluctuation's."""
+                 ghost_rows: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                 position_ref: wp.array(dtype=Vec3)):
+    """x <- new_lower + (x - old_lower) * scale, ``remap`` = [old_lower, new_lower, scale],
+    on the owned rows (thread i < owned_count), with their build references, so the
+    displacement since the build stays the fluctuation's, and on the ghost rows
+    ``ghost_rows`` (thread owned_count + j): those that are read, not the images of a sphere
+    owned here (``resolve_images`` points their entries to that sphere)."""
     i = wp.tid()
     old_lower = remap[0]
     new_lower = remap[1]
     scale = remap[2]
-    position[i] = new_lower + wp.cw_mul(position[i] - old_lower, scale)
     if i < owned_count:
+        position[i] = new_lower + wp.cw_mul(position[i] - old_lower, scale)
         position_ref[i] = new_lower + wp.cw_mul(position_ref[i] - old_lower, scale)
+    else:
+        row = ghost_rows[i - owned_count]
+        position[row] = new_lower + wp.cw_mul(position[row] - old_lower, scale)
 
 
 @wp.kernel(enable_backward=False)

@@ -11,8 +11,8 @@ One step (every rank, in lock-step):
    next step when it exceeds skin / 2.
 In a periodic cell (``boundary = "periodic"``, warpdem/cell.py) there are no walls: step 3 adds
 the cell's contact stress sums, step 4 its kinetic sums, and in step 5 the cell's servo (the
-same WallServo, reading the cell as six walls) changes the lengths and every row is remapped
-affinely.
+same WallServo, reading the cell as six walls) changes the lengths and every row that is read is
+remapped affinely.
 Steps 4 and 6 share one collective (two non-blocking Allreduces, O(log P): a SUM of the 18
 wall and 10 cell integers and a MAX of the displacement's bit pattern), started after the
 integration and
@@ -44,6 +44,7 @@ from warpdem.walls.servo import WallServo
 
 log = logging.getLogger(__name__)
 
+OFF_DIAGONAL = ~np.eye(3, dtype=bool)
 FIXED_POINT_BITS = 40
 """Wall sums are int64 multiples of scale * 2^-40 (scale: a typical wall force or stiffness)."""
 
@@ -140,6 +141,12 @@ class Simulation:
         self._cell_motion_host = self._cell_motion.numpy()
         """The Cell's lengths, rate and lower corner (warpdem/cell.py), written before each
         force launch."""
+        self._cell_wanted = wp.zeros(2, dtype=wp.int32, device=device)
+        self._cell_wanted_host = self._cell_wanted.numpy()
+        """The Cell's optional sums of the step being taken: stiffness, off-diagonal stress."""
+        self.cell_shear_stress = False
+        """Sum the cell's off-diagonal stress at every step (periodic; otherwise
+        ``cell_stress`` has NaN there after a step: nothing reads them today)."""
         self._remap = wp.zeros(3, dtype=Vec3, device=device)
         self._remap_host = self._remap.numpy()
         """The affine remap's old lower corner, new lower corner and scale (periodic)."""
@@ -147,9 +154,11 @@ class Simulation:
         self._cell_scale = np.ones(3)
         """Product of the cell's length ratios since the last build (periodic)."""
         self.cell_stress = np.zeros((3, 3))
-        """Cell stress tensor of the last step [Pa], compression positive (periodic)."""
+        """Cell stress tensor of the last step [Pa], compression positive (periodic; the
+        off-diagonal components NaN unless ``cell_shear_stress``)."""
         self.cell_stiffness = np.zeros(3)
-        """dsigma_ii / deps_ii of the last step per axis [Pa] (periodic)."""
+        """dsigma_ii / deps_ii per axis [Pa] of the last step that took it (periodic; every
+        CELL_STIFFNESS_INTERVAL steps, warpdem/cell.py)."""
         self.step_count = 0
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
@@ -353,10 +362,14 @@ class Simulation:
                                      self.cell_constants(), self.cell_sum)
         launches = {"forces": forces, "integrate": integrate}
         if self.periodic:
+            ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
+            read = wp.array(np.nonzero(ghosts < 0)[0].astype(np.int32) + p.owned_count,
+                            dtype=wp.int32, device=self.device)
             launches["remap"] = wp.launch(
-                periodic_cell.remap_affine, dim=p.total_count,
-                inputs=[self._remap, p.owned_count, p.position, p.position_ref],
+                periodic_cell.remap_affine, dim=p.owned_count + read.shape[0],
+                inputs=[self._remap, p.owned_count, read, p.position, p.position_ref],
                 device=self.device, record_cmd=True)
+            launches["remap_rows"] = read
         self._launches = (key, launches)
         return launches
 
@@ -378,13 +391,21 @@ class Simulation:
         units = (self.cell_stress_resolution, self.cell_stiffness_resolution)
         if self._cell is None or self._cell[0] != units:
             self._cell = (units, periodic_cell.cell_struct(self.periodic, self._cell_motion,
-                                                           *units))
+                                                           self._cell_wanted, *units))
         return self._cell[1]
 
-    def _launch_forces(self) -> None:
+    def _launch_forces(self, every_sum: bool = False) -> None:
+        """The step's contact and wall forces; in a cell its sums, all of them with
+        ``every_sum``, else the stiffness every CELL_STIFFNESS_INTERVAL steps (or while the
+        held one is zero) and the off-diagonal stress if ``cell_shear_stress``."""
         forces = self._record()["forces"]
         if self.periodic:
             self.cell_constants()
+            wanted = self._cell_wanted_host
+            wanted[0] = every_sum or self.step_count % periodic_cell.CELL_STIFFNESS_INTERVAL == 0 \
+                or not self._cell_sums[6:9].any()
+            wanted[1] = every_sum or self.cell_shear_stress
+            write_back(self._cell_wanted, wanted)
             self.cell_sum.zero_()
         else:
             # the last launch takes the walls (the scatter kernel or the gather pass)
@@ -405,10 +426,13 @@ class Simulation:
 
     def _set_cell_sums(self, sums: np.ndarray, volume: float) -> None:
         """The cell's stress and its six-wall view for the servo, from the reduced cell sums
-        taken in a cell of ``volume`` [m^3]."""
+        taken in a cell of ``volume`` [m^3] (off-diagonal stress NaN unless the last launch
+        took it, ``_cell_wanted``)."""
         self._cell_sums = sums.copy()
         self._cell_volume = float(volume)
         self.cell_stress = periodic_cell.cell_stress(sums, self.cell_stress_resolution, volume)
+        if not self._cell_wanted_host[1]:
+            self.cell_stress[OFF_DIAGONAL] = np.nan
         self.cell_stiffness = periodic_cell.cell_stiffness(sums, self.cell_stiffness_resolution,
                                                            volume)
         self._cell_as_walls()
@@ -421,7 +445,7 @@ class Simulation:
 
     def compute_forces(self) -> None:
         """Contact and wall forces of the current positions; exact wall sums (collective)."""
-        self._launch_forces()
+        self._launch_forces(every_sum=True)
         self._set_wall_sums(exact_sum(self.comm, self.wall_sum.numpy()))
         if self.periodic:
             p = self.particles
@@ -475,7 +499,10 @@ class Simulation:
         moved = float(reduced[n:].view(np.float64)[0])
         if self.periodic:
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
-            self._set_cell_sums(reduced[18:n].copy(), self.walls.box_volume())
+            sums = reduced[18:n].copy()
+            if not self._cell_wanted_host[0]:
+                sums[6:9] = self._cell_sums[6:9]  # the held stiffness
+            self._set_cell_sums(sums, self.walls.box_volume())
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
             self._cell_as_walls()
             moved += self._deform_cell(lower, lengths)
@@ -491,8 +518,8 @@ class Simulation:
         self.timers["walls"] += time.perf_counter() - tick - waited
 
     def _deform_cell(self, old_lower: np.ndarray, old_lengths: np.ndarray) -> float:
-        """Remap every row affinely from the cell [old_lower, old_lower + old_lengths] to the
-        servo's new one; set the deformation rate; return the bound on a listed pair's
+        """Remap the rows that are read (``remap_affine``) affinely from the cell [old_lower,
+        old_lower + old_lengths] to the servo's new one; set the deformation rate; return the bound on a listed pair's
         distance change from the cell's deformation since the build [m], which counts like a
         displacement in the rebuild decision (warpdem/cell.py)."""
         scale = self.walls.lengths / old_lengths

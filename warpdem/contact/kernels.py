@@ -25,8 +25,9 @@ In a periodic cell (warpdem/cell.py) the branch vector of a pair adds the image 
 (k_b - k_a) L (the entry's packed image difference, ``entry_image`` of the neighbour list; a
 partner that images a sphere owned here is that sphere's row) and b's velocity the cell's
 affine part D d; the owned row of each pair's
-lower-pid sphere adds the pair's stiffness terms and, for a pair through a face, its
-f_b (x) (k_b - k_a) L to the cell sums (the rest of the contact stress is summed per sphere by
+lower-pid sphere adds the pair's stiffness terms (on the steps that take them,
+``Cell.wanted``) and, for a pair through a face, its f_b (x) (k_b - k_a) L to the cell sums
+(the rest of the contact stress is summed per sphere by
 the leapfrog kernel). The kernels are generated for one boundary (``kernels_for``): the
 walled ones contain none of this.
 """
@@ -35,7 +36,8 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from warpdem.cell import Cell, add_moment, add_row_stiffness, image_shift, pair_axis_stiffness
+from warpdem.cell import (SAME_IMAGE, Cell, add_moment, add_row_stiffness, image_shift,
+                          pair_axis_stiffness)
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.types import Real, Vec3
@@ -134,11 +136,19 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         out[i] = total
 
     @wp.func
-    def offset(k: int, entry_image: wp.array(dtype=wp.int32), cell: Cell) -> Vec3:
-        """The offset (k_b - k_a) L of entry k's partner image [m] (its code from the build,
-        warpdem/neighbor/pairs.py); zero with walls."""
+    def cell_motion(cell: Cell, index: int) -> Vec3:
+        """The cell's lengths (``index`` 0) or deformation rate (1), read once per row; zero
+        with walls."""
         if wp.static(periodic):
-            return image_shift(entry_image[k], cell.motion[0])
+            return cell.motion[index]
+        return Vec3(Real(0.0), Real(0.0), Real(0.0))
+
+    @wp.func
+    def offset(k: int, entry_image: wp.array(dtype=wp.int32), length: Vec3) -> Vec3:
+        """The offset (k_b - k_a) L of entry k's partner image [m] (its code from the build,
+        warpdem/neighbor/pairs.py) in a cell of lengths L; zero with walls."""
+        if wp.static(periodic):
+            return image_shift(entry_image[k], length)
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
 
     @wp.func
@@ -150,11 +160,11 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         return d
 
     @wp.func
-    def add_face_moment(cell: Cell, force_b: Vec3, shift: Vec3,
+    def add_face_moment(cell: Cell, force_b: Vec3, code: int, shift: Vec3,
                         cell_sum: wp.array(dtype=wp.int64)):
-        """A pair through a face (a nonzero offset): its f_b (x) (k_b - k_a) L, the part of
-        the contact stress the spheres' sums leave out (warpdem/cell.py)."""
-        if wp.dot(shift, shift) > Real(0.0):
+        """A pair through a face (image code not SAME_IMAGE): its f_b (x) (k_b - k_a) L, the
+        part of the contact stress the spheres' sums leave out (warpdem/cell.py)."""
+        if code != SAME_IMAGE:
             add_moment(cell, force_b, shift, cell_sum)
 
     @wp.func
@@ -162,18 +172,18 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                entry_image: wp.array(dtype=wp.int32), cell: Cell) -> Vec3:
         """The branch vector from a's centre to that of its partner b in entry k (b's image in
         a periodic cell) [m]."""
-        return shifted(position[b] - position[a], offset(k, entry_image, cell))
+        return shifted(position[b] - position[a], offset(k, entry_image, cell_motion(cell, 0)))
 
     @wp.func
     def evaluate(a: int, b: int, k: int, d: Vec3, v_a: Vec3,
                  velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                 radius: wp.array(dtype=Real), params: Params, cell: Cell,
+                 radius: wp.array(dtype=Real), params: Params, rate: Vec3,
                  history: wp.array(dtype=History)) -> PairResult:
         """The law's pair of entry k of row a with branch vector d (b's velocity plus the
-        cell's affine part D d in a periodic cell)."""
+        cell's affine part D d in a periodic cell deforming at ``rate`` D)."""
         v_b = velocity[b]
         if wp.static(periodic):
-            v_b = v_b + wp.cw_mul(cell.motion[1], d)
+            v_b = v_b + wp.cw_mul(rate, d)
         return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -194,24 +204,26 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = wp.static(periodic) and a < owned_count
+        with_stiffness = stress_sums and cell.wanted[0] == 1
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(k, entry_image, cell)
+            shift = offset(k, entry_image, cell_motion(cell, 0))
             d = shifted(position[b] - x_a, shift)
-            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
-                            history)
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
+                            cell_motion(cell, 1), history)
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
                 wp.atomic_add(force, b, pair.force)
                 wp.atomic_add(torque, b, pair.torque_b)
                 if stress_sums:
-                    stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
-                                                                pair.overlap)
+                    if with_stiffness:
+                        stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
+                                                                    pair.overlap)
                     touching = touching + 1
-                    add_face_moment(cell, pair.force, shift, cell_sum)
+                    add_face_moment(cell, pair.force, entry_image[k], shift, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
         if a < owned_count:
@@ -239,21 +251,24 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = wp.static(periodic) and a < owned_count
+        with_stiffness = stress_sums and cell.wanted[0] == 1
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(k, entry_image, cell)
+            shift = offset(k, entry_image, cell_motion(cell, 0))
             d = shifted(position[b] - x_a, shift)
-            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
-                            history)
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
+                            cell_motion(cell, 1), history)
             pair_force[k] = pair.force
             pair_torque_a[k] = pair.torque_a
             pair_torque_b[k] = pair.torque_b
             if stress_sums and pair.touching == 1:
-                stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force, pair.overlap)
+                if with_stiffness:
+                    stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
+                                                                pair.overlap)
                 touching = touching + 1
-                add_face_moment(cell, pair.force, shift, cell_sum)
+                add_face_moment(cell, pair.force, entry_image[k], shift, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
 
