@@ -18,7 +18,8 @@ contact stress that drives its servo (docs/periodic.md).
   the owned row and each pair is evaluated once on that rank.
 - Velocities are fluctuations about the cell's homogeneous motion. After the cell lengths
   change from L to L', every row that is read (not the image rows above) is remapped
-  affinely, x <- lower' + (x - lower) L' / L (as LAMMPS ``fix deform remap x``); the relative velocity of a pair adds the affine part D d,
+  affinely, x <- lower' + (x - lower) L' / L (as LAMMPS ``fix deform remap x``); the
+  relative velocity of a pair adds the affine part D d,
   D = (L' / L - 1) / dt per axis (the velocity gradient term of YADE's Cell). So the damping
   acts on the fluctuations only, and a cell at rest on its own lattice has zero velocities.
 - Stress (compression positive): sigma = (1/V) (sum over contacts of f_b (x) d + sum over

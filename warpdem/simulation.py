@@ -519,9 +519,9 @@ class Simulation:
 
     def _deform_cell(self, old_lower: np.ndarray, old_lengths: np.ndarray) -> float:
         """Remap the rows that are read (``remap_affine``) affinely from the cell [old_lower,
-        old_lower + old_lengths] to the servo's new one; set the deformation rate; return the bound on a listed pair's
-        distance change from the cell's deformation since the build [m], which counts like a
-        displacement in the rebuild decision (warpdem/cell.py)."""
+        old_lower + old_lengths] to the servo's new one; set the deformation rate; return the
+        bound on a listed pair's distance change from the cell's deformation since the build
+        [m], which counts like a displacement in the rebuild decision (warpdem/cell.py)."""
         scale = self.walls.lengths / old_lengths
         host = self._remap_host
         host[0] = old_lower
