@@ -137,8 +137,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
 
     @wp.func
     def cell_motion(cell: Cell, index: int) -> Vec3:
-        """The cell's lengths (``index`` 0) or deformation rate (1), read once per row; zero
-        with walls."""
+        """The cell's lengths (``index`` 0) or deformation rate (1); zero with walls."""
         if wp.static(periodic):
             return cell.motion[index]
         return Vec3(Real(0.0), Real(0.0), Real(0.0))
