@@ -7,6 +7,7 @@ import pytest
 from mpi4py import MPI
 
 from warpdem.apps.expansion import ExpansionControl
+from warpdem.cell import CELL_STIFFNESS_INTERVAL
 from warpdem.apps.triax import Triaxial
 from warpdem.phases import EXPAND
 from warpdem.config import ConfigError, load_config
@@ -63,6 +64,27 @@ def test_expansion_meets_its_stop_rule_on_a_small_sample():
     assert abs(rows["mean_stress"][-1] - goal) <= config.servo.stress_tolerance * goal
     assert rows["unbalanced_force"][-1] < config.servo.unbalanced_limit
     assert test.sim.step_count < config.prepare.max_steps / 10
+
+
+def test_a_capped_cell_expansion_reads_a_fresh_stiffness_at_every_step():
+    """The growth cap of a cell's expansion reads the cell's stiffness (``packing_stiffness``):
+    there every step takes the stiffness sums, not every CELL_STIFFNESS_INTERVAL-th as the
+    servo's gain alone does (warpdem/cell.py); the interval is back once it ends."""
+    config = load_config(preset="tiny", assignments=['sample.boundary="periodic"'])
+    test = Triaxial(config, MPI.COMM_WORLD)
+    test.generate()
+    sim = test.sim
+    taken = []
+    step = sim.step
+
+    def step_and_note(count: int = 1) -> None:
+        step(count)
+        taken.append(int(sim._cell_wanted_host[0]))
+
+    sim.step = step_and_note
+    test.expand()
+    assert len(taken) > 100 and all(taken)
+    assert sim.cell_stiffness_interval == CELL_STIFFNESS_INTERVAL > 1
 
 
 @pytest.mark.parametrize("key, value", [("prepare.slow_stress_fraction", 0.0),

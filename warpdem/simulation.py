@@ -144,6 +144,9 @@ class Simulation:
         self._cell_wanted = wp.zeros(2, dtype=wp.int32, device=device)
         self._cell_wanted_host = self._cell_wanted.numpy()
         """The Cell's optional sums of the step being taken: stiffness, off-diagonal stress."""
+        self.cell_stiffness_interval = periodic_cell.CELL_STIFFNESS_INTERVAL
+        """Steps between the cell's stiffness sums (periodic; 1: every step, for a phase that
+        reads the stiffness beyond the servo's gain, warpdem/apps/triax.py ``expand``)."""
         self.cell_shear_stress = False
         """Sum the cell's off-diagonal stress at every step (periodic; otherwise
         ``cell_stress`` has NaN there after a step: nothing reads them today)."""
@@ -158,7 +161,7 @@ class Simulation:
         off-diagonal components NaN unless ``cell_shear_stress``)."""
         self.cell_stiffness = np.zeros(3)
         """dsigma_ii / deps_ii per axis [Pa] of the last step that took it (periodic; every
-        CELL_STIFFNESS_INTERVAL steps, warpdem/cell.py)."""
+        ``cell_stiffness_interval`` steps, warpdem/cell.py)."""
         self.step_count = 0
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
@@ -396,13 +399,13 @@ class Simulation:
 
     def _launch_forces(self, every_sum: bool = False) -> None:
         """The step's contact and wall forces; in a cell its sums, all of them with
-        ``every_sum``, else the stiffness every CELL_STIFFNESS_INTERVAL steps (or while the
-        held one is zero) and the off-diagonal stress if ``cell_shear_stress``."""
+        ``every_sum``, else the stiffness every ``cell_stiffness_interval`` steps (or while
+        the held one is zero) and the off-diagonal stress if ``cell_shear_stress``."""
         forces = self._record()["forces"]
         if self.periodic:
             self.cell_constants()
             wanted = self._cell_wanted_host
-            wanted[0] = every_sum or self.step_count % periodic_cell.CELL_STIFFNESS_INTERVAL == 0 \
+            wanted[0] = every_sum or self.step_count % self.cell_stiffness_interval == 0 \
                 or not self._cell_sums[6:9].any()
             wanted[1] = every_sum or self.cell_shear_stress
             write_back(self._cell_wanted, wanted)

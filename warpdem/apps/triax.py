@@ -29,6 +29,7 @@ from mpi4py import MPI
 
 from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
+from warpdem.cell import CELL_STIFFNESS_INTERVAL
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
 from warpdem.diagnostics import contact_stress, diagnostics, escaped, measure_contacts
@@ -295,6 +296,11 @@ class Triaxial:
         c = self.config
         sim = self.sim
         control = self.expansion_control()
+        if control.growth_cap > 0.0:
+            # the cap reads the cell's stiffness at each growth: a fresh one, every step (a
+            # held one, up to 4 steps old, let the tiny and quick cells grow denser and
+            # stronger: docs/performance.md)
+            sim.cell_stiffness_interval = 1
         if not resume:
             self.phase = EXPAND
             sim.walls.fix()
@@ -326,6 +332,7 @@ class Triaxial:
                     d["unbalanced_force"] < c.servo.unbalanced_limit:
                 break
             self.after_record()
+        sim.cell_stiffness_interval = CELL_STIFFNESS_INTERVAL
         self._set_dt()
         self.frame(force=True)
         self._end_line()
