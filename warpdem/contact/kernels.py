@@ -136,53 +136,49 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         out[i] = total
 
     @wp.func
-    def cell_motion(cell: Cell, index: int) -> Vec3:
-        """The cell's lengths (``index`` 0) or deformation rate (1); zero with walls."""
+    def entry_code(k: int, entry_image: wp.array(dtype=wp.int32)) -> int:
+        """Entry k's packed image difference k_b - k_a (from the build,
+        warpdem/neighbor/pairs.py); SAME_IMAGE with walls."""
         if wp.static(periodic):
-            return cell.motion[index]
-        return Vec3(Real(0.0), Real(0.0), Real(0.0))
+            return entry_image[k]
+        return SAME_IMAGE
 
     @wp.func
-    def offset(k: int, entry_image: wp.array(dtype=wp.int32), length: Vec3) -> Vec3:
-        """The offset (k_b - k_a) L of entry k's partner image [m] (its code from the build,
-        warpdem/neighbor/pairs.py) in a cell of lengths L; zero with walls."""
+    def to_image(d: Vec3, code: int, cell: Cell) -> Vec3:
+        """d = x_b - x_a plus the image offset (k_b - k_a) L of a pair through a face (code
+        not SAME_IMAGE), d itself otherwise: no zero offset is added (that add would change
+        no value, only a -0.0 into +0.0, yet it cost the cell's contact kernel about 50 us
+        per step on 10,000 spheres, docs/performance.md)."""
         if wp.static(periodic):
-            return image_shift(entry_image[k], length)
-        return Vec3(Real(0.0), Real(0.0), Real(0.0))
-
-    @wp.func
-    def shifted(d: Vec3, shift: Vec3) -> Vec3:
-        """d plus b's image offset in a periodic cell (adding a zero offset changes no
-        bit)."""
-        if wp.static(periodic):
-            return d + shift
+            if code != SAME_IMAGE:
+                return d + image_shift(code, cell.motion[0])
         return d
 
     @wp.func
-    def add_face_moment(cell: Cell, force_b: Vec3, code: int, shift: Vec3,
+    def add_face_moment(cell: Cell, force_b: Vec3, code: int,
                         cell_sum: wp.array(dtype=wp.int64)):
         """A pair through a face (image code not SAME_IMAGE): its f_b (x) (k_b - k_a) L, the
         part of the contact stress the spheres' sums leave out (warpdem/cell.py)."""
         if code != SAME_IMAGE:
-            add_moment(cell, force_b, shift, cell_sum)
+            add_moment(cell, force_b, image_shift(code, cell.motion[0]), cell_sum)
 
     @wp.func
     def branch(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
                entry_image: wp.array(dtype=wp.int32), cell: Cell) -> Vec3:
         """The branch vector from a's centre to that of its partner b in entry k (b's image in
         a periodic cell) [m]."""
-        return shifted(position[b] - position[a], offset(k, entry_image, cell_motion(cell, 0)))
+        return to_image(position[b] - position[a], entry_code(k, entry_image), cell)
 
     @wp.func
     def evaluate(a: int, b: int, k: int, d: Vec3, v_a: Vec3,
                  velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                 radius: wp.array(dtype=Real), params: Params, rate: Vec3,
+                 radius: wp.array(dtype=Real), params: Params, cell: Cell,
                  history: wp.array(dtype=History)) -> PairResult:
         """The law's pair of entry k of row a with branch vector d (b's velocity plus the
-        cell's affine part D d in a periodic cell deforming at ``rate`` D)."""
+        cell's affine part D d in a periodic cell)."""
         v_b = velocity[b]
         if wp.static(periodic):
-            v_b = v_b + wp.cw_mul(rate, d)
+            v_b = v_b + wp.cw_mul(cell.motion[1], d)
         return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -208,10 +204,10 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(k, entry_image, cell_motion(cell, 0))
-            d = shifted(position[b] - x_a, shift)
-            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
-                            cell_motion(cell, 1), history)
+            code = entry_code(k, entry_image)
+            d = to_image(position[b] - x_a, code, cell)
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
+                            history)
             if pair.touching == 1:
                 wp.atomic_add(force, a, -pair.force)
                 wp.atomic_add(torque, a, pair.torque_a)
@@ -222,7 +218,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                         stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                     pair.overlap)
                     touching = touching + 1
-                    add_face_moment(cell, pair.force, entry_image[k], shift, cell_sum)
+                    add_face_moment(cell, pair.force, code, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
         if a < owned_count:
@@ -255,10 +251,10 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
             b = partner_row[k]
-            shift = offset(k, entry_image, cell_motion(cell, 0))
-            d = shifted(position[b] - x_a, shift)
-            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
-                            cell_motion(cell, 1), history)
+            code = entry_code(k, entry_image)
+            d = to_image(position[b] - x_a, code, cell)
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
+                            history)
             pair_force[k] = pair.force
             pair_torque_a[k] = pair.torque_a
             pair_torque_b[k] = pair.torque_b
@@ -267,7 +263,7 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                     stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                 pair.overlap)
                 touching = touching + 1
-                add_face_moment(cell, pair.force, entry_image[k], shift, cell_sum)
+                add_face_moment(cell, pair.force, code, cell_sum)
         if stress_sums:
             add_row_stiffness(cell, stiffness, touching, cell_sum)
 
