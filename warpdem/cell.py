@@ -122,9 +122,8 @@ def image_code(difference: wp.vec3i) -> int:
 @wp.func
 def image_shift(code: int, length: Vec3) -> Vec3:
     """(k_b - k_a) L [m] of a packed image difference (``image_code``): the offset of b's
-    image from b as seen from a; zero, and not computed, for SAME_IMAGE."""
-    if code == SAME_IMAGE:
-        return Vec3(Real(0.0), Real(0.0), Real(0.0))
+    image from b as seen from a (the contact kernels call it for pairs through a face only,
+    warpdem/contact/kernels.py)."""
     return Vec3(Real((code & 1023) - IMAGE_BIAS) * length[0],
                 Real(((code >> 10) & 1023) - IMAGE_BIAS) * length[1],
                 Real(((code >> 20) & 1023) - IMAGE_BIAS) * length[2])
