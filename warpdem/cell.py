@@ -44,7 +44,7 @@ contact stress that drives its servo (docs/periodic.md).
   CELL_STIFFNESS_INTERVAL steps, held in between (YADE's PeriTriaxController takes stress
   and stiffness every ``globUpdate`` = 5 steps); the off-diagonal stress only where asked
   (``Simulation.cell_shear_stress``: no control or record reads it today). The stiffness
-  sums cost about 60 us and the off-diagonal ones about 70 us of a 2.3 ms step on 10,000
+  sums cost about 45 us and the off-diagonal ones about 70 us of a 2.3 ms step on 10,000
   spheres (docs/performance.md).
 """
 

@@ -298,8 +298,8 @@ class Triaxial:
         control = self.expansion_control()
         if control.growth_cap > 0.0:
             # the cap reads the cell's stiffness at each growth: a fresh one, every step (a
-            # held one, up to 4 steps old, let the tiny and quick cells grow denser and
-            # stronger: docs/performance.md)
+            # held one, up to 4 steps old, let the quick cell grow denser and stronger on
+            # two seeds: docs/performance.md)
             sim.cell_stiffness_interval = 1
         if not resume:
             self.phase = EXPAND
