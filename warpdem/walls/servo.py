@@ -157,11 +157,17 @@ class WallServo:
             self.previous[2 * axis: 2 * axis + 2] = 0.0
 
     def advance(self, wall_force: np.ndarray, wall_stiffness: np.ndarray, dt: float) -> None:
-        """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step."""
-        areas = self.areas()
-        lengths = self.lengths
+        """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step.
+
+        (Arithmetic on Python floats: the same IEEE operations as numpy's on these few
+        numbers, at a fraction of numpy's per-call cost, which a step pays every time.)"""
+        lx, ly, lz = lengths = (self.upper - self.lower).tolist()
+        areas = (ly * lz, lx * lz, lx * ly)
+        force = wall_force.tolist()
+        stiffness = wall_stiffness.tolist()
+        previous = self.previous.tolist()
         step_limit = self.max_velocity * dt
-        inward = np.zeros(6)
+        inward = [0.0] * 6
         if AxisControl.MEAN_STRESS in self.control or AxisControl.B_VALUE in self.control:
             self.coupled_goals(self.axis_stresses(wall_force))
         for axis in range(3):
@@ -171,29 +177,31 @@ class WallServo:
                     self.current_rate[axis] += ((self.strain_rate[axis] - self.current_rate[axis])
                                                 / self.ramp_steps[axis])
                 # d ln L = -rate dt, shared between the two walls
-                shift = 0.5 * lengths[axis] * (1.0 - np.exp(-self.current_rate[axis] * dt))
+                shift = 0.5 * lengths[axis] * (1.0 - float(np.exp(-self.current_rate[axis] * dt)))
                 inward[2 * axis] = inward[2 * axis + 1] = shift
             elif mode in SERVOED:
+                goal_force = float(self.goal[axis]) * areas[axis]
                 for w in (2 * axis, 2 * axis + 1):
-                    error = self.goal[axis] * areas[axis] - wall_force[w]
-                    if wall_stiffness[w] > 0.0:
-                        delta = error / wall_stiffness[w]
+                    error = goal_force - force[w]
+                    if stiffness[w] > 0.0:
+                        delta = error / stiffness[w]
                     else:
-                        delta = np.sign(error) * step_limit
+                        delta = float(np.sign(error)) * step_limit
                     delta = min(max(delta, -step_limit), step_limit)
-                    inward[w] = (1.0 - self.stress_damping) * delta + self.memory * self.previous[w]
-                    self.previous[w] = inward[w]
+                    inward[w] = previous[w] = ((1.0 - self.stress_damping) * delta
+                                               + self.memory * previous[w])
         volume_axes = [a for a in range(3) if self.control[a] == AxisControl.VOLUME]
         if volume_axes:
-            moved = lengths - inward[0::2] - inward[1::2]
+            moved = [lengths[a] - inward[2 * a] - inward[2 * a + 1] for a in range(3)]
             fixed_part = np.prod([moved[a] for a in range(3) if a not in volume_axes])
             free_part = np.prod([lengths[a] for a in volume_axes])
             scale = (self.volume / (fixed_part * free_part)) ** (1.0 / len(volume_axes))
             for a in volume_axes:
-                inward[2 * a] = inward[2 * a + 1] = 0.5 * lengths[a] * (1.0 - scale)
+                inward[2 * a] = inward[2 * a + 1] = float(0.5 * lengths[a] * (1.0 - scale))
+        self.previous[:] = previous
         self.lower += inward[0::2]
         self.upper -= inward[1::2]
-        self.velocity = inward / dt
+        self.velocity = np.array(inward) / dt
 
     @classmethod
     def from_state(cls, state: dict, stress_damping: float, memory: float,
