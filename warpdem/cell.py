@@ -282,7 +282,7 @@ def cell_stress(sums: np.ndarray, stress_resolution: float, volume: float) -> np
 def restored_sums(values) -> np.ndarray:
     """Cell sums from a checkpoint: CELL_SUM_SIZE of them since version 6; version 5 stored
     16, the kinetic part apart in 10-15, which is folded into 0-5 here."""
-    sums = np.asarray(values, dtype=np.int64)
+    sums = np.array(values, dtype=np.int64)
     if len(sums) == 16:
         sums = np.concatenate([sums[0:6] + sums[10:16], sums[6:10]])
     return sums
@@ -293,18 +293,23 @@ def cell_stiffness(sums: np.ndarray, stiffness_resolution: float, volume: float)
     return sums[6:9] * (stiffness_resolution / volume)
 
 
-def servo_inputs(stress: np.ndarray, stiffness: np.ndarray, lengths: np.ndarray,
-                 contacts: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The cell as six walls for warpdem/walls/servo.py: per face the force sigma_ii A_i [N],
-    the stiffness 2 K_i A_i / L_i [N/m] (each face takes half of a length change) and the
-    number of touching pairs. (Plain floats: a step calls this twice, and numpy's per-call
-    cost on three numbers was most of it.)"""
+def servo_inputs(sums: np.ndarray, stress_resolution: float, stiffness_resolution: float,
+                 volume: float, lengths: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cell as six walls for warpdem/walls/servo.py, from the reduced sums of a cell of
+    ``volume`` [m^3] and the current ``lengths`` [m]: per face the force sigma_ii A_i [N], the
+    stiffness 2 K_i A_i / L_i [N/m] (each face takes half of a length change) and the number of
+    touching pairs; sigma_ii and K_i as ``cell_stress`` and ``cell_stiffness`` give them, to the
+    bit. (Plain floats: a step calls this twice, and numpy's per-call cost on three numbers was
+    most of it.)"""
     lx, ly, lz = lengths.tolist()
     areas = (ly * lz, lx * lz, lx * ly)
-    sigma = stress.diagonal().tolist()
-    k = stiffness.tolist()
-    force = [sigma[axis] * areas[axis] for axis in range(3)]
-    stiff = [2.0 * k[axis] * areas[axis] / (lx, ly, lz)[axis] for axis in range(3)]
+    values = sums.tolist()
+    stress_unit = stress_resolution / volume
+    stiffness_unit = stiffness_resolution / volume
+    force = [values[axis] * stress_unit * areas[axis] for axis in range(3)]
+    stiff = [2.0 * (values[6 + axis] * stiffness_unit) * areas[axis] / (lx, ly, lz)[axis]
+             for axis in range(3)]
     return (np.array([force[0], force[0], force[1], force[1], force[2], force[2]]),
             np.array([stiff[0], stiff[0], stiff[1], stiff[1], stiff[2], stiff[2]]),
-            np.full(6, contacts, dtype=np.int64))
+            np.full(6, values[9], dtype=np.int64))

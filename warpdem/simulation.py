@@ -156,17 +156,16 @@ class Simulation:
         self._cell = None
         self._cell_scale = np.ones(3)
         """Product of the cell's length ratios since the last build (periodic)."""
-        self.cell_stress = np.zeros((3, 3))
-        """Cell stress tensor of the last step [Pa], compression positive (periodic; the
-        off-diagonal components NaN unless ``cell_shear_stress``)."""
-        self.cell_stiffness = np.zeros(3)
-        """dsigma_ii / deps_ii per axis [Pa] of the last step that took it (periodic; every
-        ``cell_stiffness_interval`` steps, warpdem/cell.py)."""
         self.step_count = 0
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
         self._cell_sums = np.zeros(periodic_cell.CELL_SUM_SIZE, dtype=np.int64)
+        """The reduced cell sums of the last step (periodic; the stiffness 6-8 held between
+        the steps that take it)."""
         self._cell_volume = 0.0
+        """The cell volume those sums were taken in [m^3]."""
+        self._cell_shear_summed = False
+        """Whether they hold the off-diagonal stress."""
         if resume is not None:
             self.step_count, self.time = int(resume.step), float(resume.time)
             self.force_resolution = resume.force_resolution
@@ -428,23 +427,41 @@ class Simulation:
         self.wall_contacts = sums[12:18]
 
     def _set_cell_sums(self, sums: np.ndarray, volume: float) -> None:
-        """The cell's stress and its six-wall view for the servo, from the reduced cell sums
-        taken in a cell of ``volume`` [m^3] (off-diagonal stress NaN unless the last launch
-        took it, ``_cell_wanted``)."""
-        self._cell_sums = sums.copy()
+        """Take the reduced cell sums ``sums`` (kept, not copied) of a cell of ``volume``
+        [m^3] and the six-wall view of them for the servo (``_cell_as_walls``)."""
+        self._cell_sums = sums
         self._cell_volume = float(volume)
-        self.cell_stress = periodic_cell.cell_stress(sums, self.cell_stress_resolution, volume)
-        if not self._cell_wanted_host[1]:
-            self.cell_stress[OFF_DIAGONAL] = np.nan
-        self.cell_stiffness = periodic_cell.cell_stiffness(sums, self.cell_stiffness_resolution,
-                                                           volume)
+        self._cell_shear_summed = bool(self._cell_wanted_host[1])
         self._cell_as_walls()
+
+    @property
+    def cell_stress(self) -> np.ndarray:
+        """Cell stress tensor of the last step [Pa], 3 x 3, compression positive (periodic;
+        the off-diagonal components NaN unless that step summed them, ``cell_shear_stress``;
+        zero before any sums)."""
+        if self._cell_volume == 0.0:
+            return np.zeros((3, 3))
+        stress = periodic_cell.cell_stress(self._cell_sums, self.cell_stress_resolution,
+                                           self._cell_volume)
+        if not self._cell_shear_summed:
+            stress[OFF_DIAGONAL] = np.nan
+        return stress
+
+    @property
+    def cell_stiffness(self) -> np.ndarray:
+        """dsigma_ii / deps_ii per axis [Pa] of the last step that took it (periodic; every
+        ``cell_stiffness_interval`` steps, warpdem/cell.py; zero before any sums)."""
+        if self._cell_volume == 0.0:
+            return np.zeros(3)
+        return periodic_cell.cell_stiffness(self._cell_sums, self.cell_stiffness_resolution,
+                                            self._cell_volume)
 
     def _cell_as_walls(self) -> None:
         """wall_force, wall_stiffness, wall_contacts: the cell's stress and stiffness seen as
         six walls of the current cell (so ``walls.stresses`` gives the cell stress)."""
         self.wall_force, self.wall_stiffness, self.wall_contacts = periodic_cell.servo_inputs(
-            self.cell_stress, self.cell_stiffness, self.walls.lengths, int(self._cell_sums[9]))
+            self._cell_sums, self.cell_stress_resolution, self.cell_stiffness_resolution,
+            self._cell_volume, self.walls.lengths)
 
     def compute_forces(self) -> None:
         """Contact and wall forces of the current positions; exact wall sums (collective)."""
@@ -498,7 +515,7 @@ class Simulation:
             reduced = self._step_buffer
         self._pending = False
         n = self._sums
-        self._set_wall_sums(reduced[:18].copy())
+        self._set_wall_sums(reduced[:18])
         moved = float(reduced[n:].view(np.float64)[0])
         if self.periodic:
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
