@@ -76,6 +76,7 @@ class Particles:
 
     def __init__(self, capacity: int, device: str):
         self.device = device
+        self._on_cpu = wp.get_device(device).is_cpu
         self.capacity = 0
         self.owned_count = 0
         self.ghost_count = 0
@@ -120,6 +121,10 @@ class Particles:
         """Write host values into rows ``[start, start + len(values))`` of a field."""
         count = len(values)
         if count == 0:
+            return
+        if self._on_cpu:
+            # numpy() is a view on the CPU: write it (a rebuild makes dozens of these calls)
+            self.arrays[name].numpy()[start:start + count] = values
             return
         dtype = PARTICLE_FIELDS[name].dtype
         src = wp.array(np.ascontiguousarray(values), dtype=dtype, device=self.device)

@@ -375,11 +375,14 @@ class NeighborList:
     def host_rows(self, rows: np.ndarray, width: int | None = None) -> dict[str, np.ndarray]:
         """Copies of the rows ``rows`` as padded [row, k] arrays of ``width`` (default: the
         scratch width) columns (CARRIED: partner pids, history blocks), plus their
-        ``partner_count``: the form migration, ghost creation and checkpoints carry."""
+        ``partner_count``: the form migration, ghost creation and checkpoints carry. A
+        negative row gives an empty row."""
         rows = np.asarray(rows, dtype=np.int64)
         store = self.current
-        count = store.count.numpy()[rows].copy()
-        start = store.start.numpy()[rows]
+        listed = rows >= 0
+        read = np.where(listed, rows, 0)
+        count = np.where(listed, store.count.numpy()[read], 0).astype(np.int32)
+        start = store.start.numpy()[read]
         width = self.slots if width is None else width
         at, column, entry = entry_index(start, count)
         out = {}

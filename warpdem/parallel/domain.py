@@ -277,13 +277,22 @@ class Domain:
             for rows, dest, source, way in ((to_lower, lower_rank, upper_rank, "down"),
                                             (to_upper, upper_rank, lower_rank, "up")):
                 packet = None
+                # the owned sphere each sent row is or images (-1: a ghost of another rank's)
+                sphere = np.where(rows < owned, rows,
+                                  particles.host("self_row")[rows]).astype(np.int32)
                 if dest >= 0:
                     packet = {name: particles.host(name)[rows].copy() for name in BORDER_FIELDS}
-                    packet["slots"] = neighbor.host_rows(rows)
+                    # an image's history is its sphere's; sent to this rank itself, an image of
+                    # an owned sphere lists nothing (it is forwarded from the sphere's row)
+                    history_rows = np.where(sphere >= 0, -1 if dest == me else sphere, rows)
+                    packet["slots"] = neighbor.host_rows(history_rows)
                     if crossing[way] and axis in self.periodic_axes:
                         packet["image"][:, axis] += 1 if way == "down" else -1
-                got = self.cart.sendrecv(packet, dest=dest if dest >= 0 else MPI.PROC_NULL,
-                                         source=source if source >= 0 else MPI.PROC_NULL)
+                if dest == me:
+                    got = packet  # source is then this rank too
+                else:
+                    got = self.cart.sendrecv(packet, dest=dest if dest >= 0 else MPI.PROC_NULL,
+                                             source=source if source >= 0 else MPI.PROC_NULL)
                 start = particles.total_count
                 count = len(got["pid"]) if got is not None else 0
                 if count:
@@ -291,12 +300,8 @@ class Domain:
                     neighbor.reserve(particles.capacity, neighbor.slots)
                     for name in BORDER_FIELDS:
                         particles.set_rows(name, got[name], start)
-                    images_of = np.full(count, -1, dtype=np.int32)
-                    if source == me:
-                        # rows[q] is the received row q: an owned row, or a ghost whose
-                        # self_row already says which owned sphere it images
-                        known = particles.host("self_row")[rows]
-                        images_of = np.where(rows < owned, rows, known).astype(np.int32)
+                    # the received row q is the sent row rows[q] when the source is this rank
+                    images_of = sphere if source == me else np.full(count, -1, dtype=np.int32)
                     particles.set_rows("self_row", images_of, start)
                     neighbor.set_host_rows(got["slots"], start)
                     particles.ghost_count += count
