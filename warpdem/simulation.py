@@ -154,8 +154,8 @@ class Simulation:
         self._remap_host = self._remap.numpy()
         """The affine remap's old lower corner, new lower corner and scale (periodic)."""
         self._cell = None
-        self._cell_scale = np.ones(3)
-        """Product of the cell's length ratios since the last build (periodic)."""
+        self._cell_scale = [1.0, 1.0, 1.0]
+        """Product of the cell's length ratios per axis since the last build (periodic)."""
         self.step_count = 0
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
@@ -321,7 +321,7 @@ class Simulation:
             wp.launch(periodic_cell.image_positions, dim=p.total_count,
                       inputs=[p.position, p.image, Vec3(*self.walls.lengths)],
                       outputs=[positions], device=self.device)
-            self._cell_scale = np.ones(3)
+            self._cell_scale = [1.0, 1.0, 1.0]
         self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max, positions)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
@@ -515,9 +515,9 @@ class Simulation:
             reduced = self._step_buffer
         self._pending = False
         n = self._sums
-        self._set_wall_sums(reduced[:18])
         moved = float(reduced[n:].view(np.float64)[0])
         if self.periodic:
+            self.wall_sums = reduced[:18].copy()  # zero (no walls); the cell's view follows
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
             sums = reduced[18:n].copy()
             if not self._cell_wanted_host[0]:
@@ -527,6 +527,7 @@ class Simulation:
             self._cell_as_walls()
             moved += self._deform_cell(lower, lengths)
         else:
+            self._set_wall_sums(reduced[:18])
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
         self.step_count += 1
         self.time += self.dt
@@ -542,17 +543,18 @@ class Simulation:
         old_lower + old_lengths] to the servo's new one; set the deformation rate; return the
         bound on a listed pair's distance change from the cell's deformation since the build
         [m], which counts like a displacement in the rebuild decision (warpdem/cell.py)."""
-        scale = self.walls.lengths / old_lengths
+        # (Python floats: numpy's per-call cost on three numbers is most of this host work)
+        scale = [new / old for new, old in zip(self.walls.lengths.tolist(), old_lengths.tolist())]
         host = self._remap_host
         host[0] = old_lower
         host[1] = self.walls.lower
         host[2] = scale
         write_back(self._remap, host)
         self._record()["remap"].launch()
-        self.cell_rate = (scale - 1.0) / self.dt
-        self._cell_scale = self._cell_scale * scale
+        self.cell_rate = np.array([(s - 1.0) / self.dt for s in scale])
+        self._cell_scale = [total * s for total, s in zip(self._cell_scale, scale)]
         reach = 2.0 * (self.r_max + self.radius_growth) + self.skin
-        return 0.5 * (reach + self.skin) * max(abs(v - 1.0) for v in self._cell_scale.tolist())
+        return 0.5 * (reach + self.skin) * max(abs(s - 1.0) for s in self._cell_scale)
 
     def _step(self) -> None:
         timers = self.timers
