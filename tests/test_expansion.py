@@ -79,7 +79,7 @@ def test_a_capped_cell_expansion_reads_a_fresh_stiffness_at_every_step():
 
     def step_and_note(count: int = 1) -> None:
         step(count)
-        taken.append(int(sim._cell_wanted_host[0]))
+        taken.append(sim._cell_takes_stiffness)
 
     sim.step = step_and_note
     test.expand()

@@ -39,13 +39,16 @@ contact stress that drives its servo (docs/periodic.md).
   six walls with force sigma_ii A_i and stiffness 2 K_i A_i / L_i,
   K_i = (1/V) sum k_n d_i^4 / |d|^2 (dsigma_ii / deps_ii of an affine strain, k_n = F_n / u
   the secant normal stiffness).
-- What a step sums (``Cell.wanted``): the diagonal stress and the touching pairs every step
-  (the servo's error and the records); the stiffness, the servo's gain only, every
-  CELL_STIFFNESS_INTERVAL steps, held in between (YADE's PeriTriaxController takes stress
-  and stiffness every ``globUpdate`` = 5 steps); the off-diagonal stress only where asked
-  (``Simulation.cell_shear_stress``: no control or record reads it today). The stiffness
-  sums cost about 45 us and the off-diagonal ones about 70 us of a 2.3 ms step on 10,000
-  spheres (docs/performance.md).
+- What a step sums: the diagonal stress every step (the servo's error and the records); the
+  stiffness, the servo's gain only, and the touching pairs every CELL_STIFFNESS_INTERVAL
+  steps, held in between (YADE's PeriTriaxController takes stress and stiffness every
+  ``globUpdate`` = 5 steps): those steps launch contact kernels generated with these sums
+  (warpdem/contact/kernels.py ``kernels_for``), the others kernels without their code; the
+  off-diagonal stress only where asked (``Cell.shear_wanted``,
+  ``Simulation.cell_shear_stress``: no control or record reads it today). In the contact
+  kernel's loop the stiffness code alone cost about 20 us and with the touching count about
+  90 us of a 1.8 ms launch on 10,000 spheres, even on the steps it did not run; the
+  off-diagonal sums cost the leapfrog about 70 us (docs/performance.md).
 """
 
 import numpy as np
@@ -57,14 +60,15 @@ BOUNDARIES = ("walls", "periodic")
 
 CELL_SUM_SIZE = 10
 """int64 cell sums: 0-5 the stress sum, contacts f (x) d and kinetic m v (x) v (xx, yy, zz,
-xy, xz, yz) [N m], 6-8 stiffness sums per axis [N m], 9 touching pairs; fixed point, the units
-in ``Cell``."""
+xy, xz, yz) [N m], 6-8 stiffness sums per axis [N m], 9 touching pairs (6-9 on the steps that
+take the stiffness); fixed point, the units in ``Cell``."""
 CELL_FIXED_POINT_BITS = 40
 TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 """Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
 CELL_STIFFNESS_INTERVAL = 5
-"""Steps between the stiffness sums (6-8) of the cell; a step counted from 0 whose count is a
-multiple of it takes them, and so does any step while the held ones are all zero."""
+"""Steps between the stiffness and touching-pair sums (6-9) of the cell; a step counted from 0
+whose count is a multiple of it takes them, and so does any step while the held stiffness is
+zero."""
 FAR_WALL = 1e30
 """Wall position [m] handed to the force kernels in a periodic cell: no sphere reaches it."""
 
@@ -84,21 +88,20 @@ class Cell:
     """Fixed-point units per N m of the stress sums (1 / their resolution)."""
     stiffness_units: Real
     """Fixed-point units per N m of the stiffness sums (1 / their resolution)."""
-    wanted: wp.array(dtype=wp.int32)
-    """What this step sums beyond the diagonal stress and the touching pairs: [0] 1 for the
-    stiffness sums 6-8, [1] 1 for the off-diagonal stress sums 3-5 (an array, set per
+    shear_wanted: wp.array(dtype=wp.int32)
+    """[0] 1 when this step sums the off-diagonal stress (sums 3-5; an array, set per
     step)."""
 
 
-def cell_struct(periodic: bool, motion: wp.array, wanted: wp.array, stress_resolution: float,
-                stiffness_resolution: float) -> Cell:
+def cell_struct(periodic: bool, motion: wp.array, shear_wanted: wp.array,
+                stress_resolution: float, stiffness_resolution: float) -> Cell:
     """The Cell of a run: ``motion`` the (3,) Vec3 array of lengths, rate and corner,
-    ``wanted`` the (2,) int32 array of the step's optional sums; the resolutions are the
-    fixed-point units [N m] (0 before a sample is loaded: no sums then)."""
+    ``shear_wanted`` the (1,) int32 array of the step's off-diagonal flag; the resolutions are
+    the fixed-point units [N m] (0 before a sample is loaded: no sums then)."""
     cell = Cell()
     cell.periodic = 1 if periodic else 0
     cell.motion = motion
-    cell.wanted = wanted
+    cell.shear_wanted = shear_wanted
     cell.stress_units = 1.0 / stress_resolution if stress_resolution > 0.0 else 0.0
     cell.stiffness_units = 1.0 / stiffness_resolution if stiffness_resolution > 0.0 else 0.0
     return cell
@@ -156,7 +159,7 @@ def add_stress(cell: Cell, diagonal: Vec3, shear: Vec3, sums: wp.array(dtype=wp.
     where the step wants them, 3-5."""
     for axis in range(3):
         add_fixed(sums, axis, diagonal[axis], cell.stress_units)
-    if cell.wanted[1] == 1:
+    if cell.shear_wanted[0] == 1:
         for axis in range(3):
             add_fixed(sums, 3 + axis, shear[axis], cell.stress_units)
 
@@ -177,12 +180,11 @@ def pair_axis_stiffness(d: Vec3, normal_force: Real, overlap: Real) -> Vec3:
 @wp.func
 def add_row_stiffness(cell: Cell, stiffness: Vec3, touching: int,
                       sums: wp.array(dtype=wp.int64)):
-    """One owned row's touching pairs into the sum 9 and, where the step wants them, its
-    stiffness terms (summed in the row's order, ascending partner pid, the same on every
-    decomposition) into 6-8."""
-    if cell.wanted[0] == 1:
-        for axis in range(3):
-            add_fixed(sums, 6 + axis, stiffness[axis], cell.stiffness_units)
+    """One owned row's stiffness terms (summed in the row's order, ascending partner pid, the
+    same on every decomposition) into the sums 6-8 and its touching pairs into 9 (the contact
+    kernels that take them, warpdem/contact/kernels.py)."""
+    for axis in range(3):
+        add_fixed(sums, 6 + axis, stiffness[axis], cell.stiffness_units)
     wp.atomic_add(sums, 9, wp.int64(touching))
 
 

@@ -106,6 +106,9 @@ class Simulation:
                                                not wp.get_device(device).is_cpu)
         self.law = LAWS[material.contact_law]
         self.kernels = kernels_for(self.law, self.periodic)
+        self._stiffness_kernels = (kernels_for(self.law, True, cell_stiffness=True)
+                                   if self.periodic else None)
+        """A cell's contact kernels for the steps that take the stiffness sums."""
         self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
@@ -141,9 +144,11 @@ class Simulation:
         self._cell_motion_host = self._cell_motion.numpy()
         """The Cell's lengths, rate and lower corner (warpdem/cell.py), written before each
         force launch."""
-        self._cell_wanted = wp.zeros(2, dtype=wp.int32, device=device)
-        self._cell_wanted_host = self._cell_wanted.numpy()
-        """The Cell's optional sums of the step being taken: stiffness, off-diagonal stress."""
+        self._cell_shear_wanted = wp.zeros(1, dtype=wp.int32, device=device)
+        self._cell_shear_wanted_host = self._cell_shear_wanted.numpy()
+        """The Cell's off-diagonal flag of the step being taken."""
+        self._cell_takes_stiffness = False
+        """Whether the step being taken (or the last one) takes the cell's stiffness sums."""
         self.cell_stiffness_interval = periodic_cell.CELL_STIFFNESS_INTERVAL
         """Steps between the cell's stiffness sums (periodic; 1: every step, for a phase that
         reads the stiffness beyond the servo's gain, warpdem/apps/triax.py ``expand``)."""
@@ -358,12 +363,16 @@ class Simulation:
         lower, upper = self._wall_planes()
         walls = [Vec3(*lower), Vec3(*upper),
                  Real(self.force_resolution), Real(self.stiffness_resolution)]
-        forces = record_force_launches(self.kernels, self.pair_gather, p, nl, self.params,
-                                       self.cell_constants(), walls, self.wall_sum, self.cell_sum)
-        integrate = record_integrate(p, self.damping, self._dt, self.status,
-                                     self.cell_constants(), self.cell_sum)
-        launches = {"forces": forces, "integrate": integrate}
+        def forces(kernels):
+            return record_force_launches(kernels, self.pair_gather, p, nl, self.params,
+                                         self.cell_constants(), walls, self.wall_sum,
+                                         self.cell_sum)
+
+        launches = {"forces": forces(self.kernels),
+                    "integrate": record_integrate(p, self.damping, self._dt, self.status,
+                                                  self.cell_constants(), self.cell_sum)}
         if self.periodic:
+            launches["forces_stiffness"] = forces(self._stiffness_kernels)
             ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
             read = wp.array(np.nonzero(ghosts < 0)[0].astype(np.int32) + p.owned_count,
                             dtype=wp.int32, device=self.device)
@@ -393,21 +402,26 @@ class Simulation:
         units = (self.cell_stress_resolution, self.cell_stiffness_resolution)
         if self._cell is None or self._cell[0] != units:
             self._cell = (units, periodic_cell.cell_struct(self.periodic, self._cell_motion,
-                                                           self._cell_wanted, *units))
+                                                           self._cell_shear_wanted, *units))
         return self._cell[1]
 
     def _launch_forces(self, every_sum: bool = False) -> None:
         """The step's contact and wall forces; in a cell its sums, all of them with
-        ``every_sum``, else the stiffness every ``cell_stiffness_interval`` steps (or while
-        the held one is zero) and the off-diagonal stress if ``cell_shear_stress``."""
-        forces = self._record()["forces"]
+        ``every_sum``, else the stiffness and touching pairs every ``cell_stiffness_interval``
+        steps (or while the held stiffness is zero: those steps launch the kernels that take
+        them) and the off-diagonal stress if ``cell_shear_stress``."""
+        launches = self._record()
+        forces = launches["forces"]
         if self.periodic:
             self.cell_constants()
-            wanted = self._cell_wanted_host
-            wanted[0] = every_sum or self.step_count % self.cell_stiffness_interval == 0 \
-                or not self._cell_sums[6:9].any()
-            wanted[1] = every_sum or self.cell_shear_stress
-            write_back(self._cell_wanted, wanted)
+            self._cell_takes_stiffness = (every_sum
+                                          or self.step_count % self.cell_stiffness_interval == 0
+                                          or not self._cell_sums[6:9].any())
+            if self._cell_takes_stiffness:
+                forces = launches["forces_stiffness"]
+            shear = self._cell_shear_wanted_host
+            shear[0] = every_sum or self.cell_shear_stress
+            write_back(self._cell_shear_wanted, shear)
             self.cell_sum.zero_()
         else:
             # the last launch takes the walls (the scatter kernel or the gather pass)
@@ -431,7 +445,7 @@ class Simulation:
         [m^3] and the six-wall view of them for the servo (``_cell_as_walls``)."""
         self._cell_sums = sums
         self._cell_volume = float(volume)
-        self._cell_shear_summed = bool(self._cell_wanted_host[1])
+        self._cell_shear_summed = bool(self._cell_shear_wanted_host[0])
         self._cell_as_walls()
 
     @property
@@ -520,8 +534,8 @@ class Simulation:
             self.wall_sums = reduced[:18].copy()  # zero (no walls); the cell's view follows
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
             sums = reduced[18:n].copy()
-            if not self._cell_wanted_host[0]:
-                sums[6:9] = self._cell_sums[6:9]  # the held stiffness
+            if not self._cell_takes_stiffness:
+                sums[6:10] = self._cell_sums[6:10]  # the held stiffness and touching pairs
             self._set_cell_sums(sums, self.walls.box_volume())
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
             self._cell_as_walls()

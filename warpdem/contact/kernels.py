@@ -25,11 +25,11 @@ In a periodic cell (warpdem/cell.py) the branch vector of a pair adds the image 
 (k_b - k_a) L (the entry's packed image difference, ``entry_image`` of the neighbour list; a
 partner that images a sphere owned here is that sphere's row) and b's velocity the cell's
 affine part D d; the owned row of each pair's
-lower-pid sphere adds the pair's stiffness terms (on the steps that take them,
-``Cell.wanted``) and, for a pair through a face, its f_b (x) (k_b - k_a) L to the cell sums
-(the rest of the contact stress is summed per sphere by
-the leapfrog kernel). The kernels are generated for one boundary (``kernels_for``): the
-walled ones contain none of this.
+lower-pid sphere adds, for a pair through a face, its f_b (x) (k_b - k_a) L to the cell sums
+(the rest of the contact stress is summed per sphere by the leapfrog kernel) and, in the
+kernels generated for the steps that take them, its stiffness terms and touching count. The
+kernels are generated for one boundary (``kernels_for``): the walled ones contain none of
+this.
 """
 
 from dataclasses import dataclass
@@ -56,16 +56,19 @@ class LawKernels:
     wall_branch_forces: wp.Kernel
 
 
-_BUILT: dict[tuple[str, bool], LawKernels] = {}
+_BUILT: dict[tuple[str, bool, bool], LawKernels] = {}
 
 
-def kernels_for(law: ContactLaw, periodic: bool) -> LawKernels:
+def kernels_for(law: ContactLaw, periodic: bool, cell_stiffness: bool = False) -> LawKernels:
     """The kernels of ``law`` for a periodic cell or for walls (built on first use; one Warp
     module each). The boundary is fixed when the kernels are generated (``wp.static``), so
-    the walled kernels carry no image, affine or stress-sum code and the cell's no tests."""
-    key = (law.name, bool(periodic))
+    the walled kernels carry no image, affine or stress-sum code and the cell's no tests.
+    ``cell_stiffness``: a cell's contact kernels that also sum the stiffness terms and the
+    touching pairs (cell sums 6-9, the steps that take them, warpdem/cell.py); the others
+    carry none of that code, which slowed their loop even where it did not run."""
+    key = (law.name, bool(periodic), bool(periodic and cell_stiffness))
     if key not in _BUILT:
-        _BUILT[key] = _build(law, bool(periodic))
+        _BUILT[key] = _build(law, *key[1:])
     return _BUILT[key]
 
 
@@ -85,7 +88,8 @@ def wall_plane(w: int, wall_lo: Vec3, wall_hi: Vec3) -> Real:
     return wall_hi[w // 2]
 
 
-def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one closure per kernel)
+def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kernel)
+           stiffness_sums: bool) -> LawKernels:
     Params = law.params_type
     History = law.history_type
     pair_law, forces_law, wall_law = law.pair, law.forces, law.wall
@@ -199,7 +203,6 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = wp.static(periodic) and a < owned_count
-        with_stiffness = stress_sums and cell.wanted[0] == 1
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
@@ -214,13 +217,14 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
                 wp.atomic_add(force, b, pair.force)
                 wp.atomic_add(torque, b, pair.torque_b)
                 if stress_sums:
-                    if with_stiffness:
+                    if wp.static(stiffness_sums):
                         stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                     pair.overlap)
-                    touching = touching + 1
+                        touching = touching + 1
                     add_face_moment(cell, pair.force, code, cell_sum)
-        if stress_sums:
-            add_row_stiffness(cell, stiffness, touching, cell_sum)
+        if wp.static(stiffness_sums):
+            if stress_sums:
+                add_row_stiffness(cell, stiffness, touching, cell_sum)
         if a < owned_count:
             # after every pair of a (pairs with lower-pid partners were visited earlier)
             push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi,
@@ -246,7 +250,6 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = wp.static(periodic) and a < owned_count
-        with_stiffness = stress_sums and cell.wanted[0] == 1
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
         for k in range(e0, e0 + partner_count[a]):
@@ -259,13 +262,14 @@ def _build(law: ContactLaw, periodic: bool) -> LawKernels:  # noqa: C901 (one cl
             pair_torque_a[k] = pair.torque_a
             pair_torque_b[k] = pair.torque_b
             if stress_sums and pair.touching == 1:
-                if with_stiffness:
+                if wp.static(stiffness_sums):
                     stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
                                                                 pair.overlap)
-                touching = touching + 1
+                    touching = touching + 1
                 add_face_moment(cell, pair.force, code, cell_sum)
-        if stress_sums:
-            add_row_stiffness(cell, stiffness, touching, cell_sum)
+        if wp.static(stiffness_sums):
+            if stress_sums:
+                add_row_stiffness(cell, stiffness, touching, cell_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def gather_forces(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
