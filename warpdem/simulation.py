@@ -165,8 +165,8 @@ class Simulation:
         self.time = 0.0
         self._set_wall_sums(np.zeros(18, dtype=np.int64))
         self._cell_sums = np.zeros(periodic_cell.CELL_SUM_SIZE, dtype=np.int64)
-        """The reduced cell sums of the last step (periodic; the stiffness 6-8 held between
-        the steps that take it)."""
+        """The reduced cell sums of the last step (periodic; the stiffness and touching pairs
+        6-9 held between the steps that take them)."""
         self._cell_volume = 0.0
         """The cell volume those sums were taken in [m^3]."""
         self._cell_shear_summed = False
