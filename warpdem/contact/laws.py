@@ -37,6 +37,19 @@ def rotate_history(vector: Vec3, normal_old: Vec3, normal: Vec3, spin_dt: Real) 
 
 
 @wp.func
+def capped(vector: Vec3, limit: Real) -> Vec3:
+    """``vector`` scaled to length ``limit`` if longer (a zero vector is kept).
+
+    Both values are computed and one is selected (``wp.where``), with no branch: whether a
+    contact slides is close to random from one pair to the next, and the mispredicted branch
+    cost more than the scaling (docs/performance.md). Same values as the branch.
+    """
+    magnitude = wp.length(vector)
+    slides = magnitude > limit and magnitude > Real(0.0)
+    return wp.where(slides, vector * (limit / magnitude), vector)
+
+
+@wp.func
 def tangential_incremental(shear: Vec3, displacement: Vec3, stiffness: Real, limit: Real) -> Vec3:
     """Shear force [N]: F_s <- F_s - k_s dU_s, then |F_s| <= tan(phi) F_n (paper eq. 2).
 
@@ -47,11 +60,7 @@ def tangential_incremental(shear: Vec3, displacement: Vec3, stiffness: Real, lim
         limit: Coulomb limit tan(phi) F_n [N].
     """
     f = shear - stiffness * displacement
-    magnitude = wp.length(f)
-    if magnitude > limit:
-        if magnitude > Real(0.0):
-            f = f * (limit / magnitude)
-    return f
+    return capped(f, limit)
 
 
 @wp.func
@@ -63,10 +72,7 @@ def rolling_incremental(moment: Vec3, bending: Vec3, stiffness: Real, limit: Rea
     """
     m = moment - stiffness * bending
     if limit >= Real(0.0):
-        magnitude = wp.length(m)
-        if magnitude > limit:
-            if magnitude > Real(0.0):
-                m = m * (limit / magnitude)
+        return capped(m, limit)
     return m
 
 

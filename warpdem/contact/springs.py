@@ -124,9 +124,11 @@ def spring_pair(stiffness):
         spin_dt = Real(0.5) * dt * wp.dot(w_a + w_b, n)
         fs_old = part(block, SHEAR)
         mr_old = part(block, ROLLING)
-        if wp.dot(n_old, n_old) > Real(0.0):
-            fs_old = rotate_history(fs_old, n_old, n, spin_dt)
-            mr_old = rotate_history(mr_old, n_old, n, spin_dt)
+        # a contact of the last step carries its history into the new tangent plane; a new one
+        # has none (selected, no branch: see warpdem/contact/laws.py capped)
+        carried = wp.dot(n_old, n_old) > Real(0.0)
+        fs_old = wp.where(carried, rotate_history(fs_old, n_old, n, spin_dt), fs_old)
+        mr_old = wp.where(carried, rotate_history(mr_old, n_old, n, spin_dt), mr_old)
         fs = tangential_incremental(fs_old, du, ks, springs.tan_friction * fn)
         rotation = (w_b - w_a) * dt
         twist_angle = wp.dot(rotation, n)
