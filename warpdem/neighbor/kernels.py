@@ -103,40 +103,34 @@ def build_verlet_list(
     cy = (c // grid.nx) % grid.ny
     cz = c // (grid.nx * grid.ny)
     count = int(0)
-    for dz in range(-1, 2):
-        z = cz + dz
-        if z < 0 or z >= grid.nz:
-            continue
-        for dy in range(-1, 2):
-            y = cy + dy
-            if y < 0 or y >= grid.ny:
-                continue
-            for dx in range(-1, 2):
-                xx = cx + dx
-                if xx < 0 or xx >= grid.nx:
+    x_lo = wp.max(cx - 1, 0)
+    x_hi = wp.min(cx + 1, grid.nx - 1)
+    for z in range(wp.max(cz - 1, 0), wp.min(cz + 1, grid.nz - 1) + 1):
+        for y in range(wp.max(cy - 1, 0), wp.min(cy + 1, grid.ny - 1) + 1):
+            # the cells x_lo..x_hi of one row of the grid are consecutive in cell_items: one
+            # run of candidates instead of three (a quarter less build time, docs/performance.md)
+            first = (z * grid.ny + y) * grid.nx
+            q_end = cell_start[first + x_hi] + cell_count[first + x_hi]
+            for q in range(cell_start[first + x_lo], q_end):
+                j = cell_items[q]
+                if pid[j] <= p:
                     continue
-                cell = (z * grid.ny + y) * grid.nx + xx
-                start = cell_start[cell]
-                for q in range(cell_count[cell]):
-                    j = cell_items[start + q]
-                    if pid[j] <= p:
-                        continue
-                    if ghost and j >= owned_count:
-                        continue
-                    d = position[j] - x
-                    reach = r + radius[j] + skin
-                    if wp.dot(d, d) < reach * reach:
-                        if count < slots:
-                            # insertion into the pid-sorted row
-                            pj = pid[j]
-                            k = count
-                            while k > 0 and partner_pid[i, k - 1] > pj:
-                                partner_pid[i, k] = partner_pid[i, k - 1]
-                                partner_row[i, k] = partner_row[i, k - 1]
-                                k = k - 1
-                            partner_pid[i, k] = pj
-                            partner_row[i, k] = j
-                        count = count + 1
+                if ghost and j >= owned_count:
+                    continue
+                d = position[j] - x
+                reach = r + radius[j] + skin
+                if wp.dot(d, d) < reach * reach:
+                    if count < slots:
+                        # insertion into the pid-sorted row
+                        pj = pid[j]
+                        k = count
+                        while k > 0 and partner_pid[i, k - 1] > pj:
+                            partner_pid[i, k] = partner_pid[i, k - 1]
+                            partner_row[i, k] = partner_row[i, k - 1]
+                            k = k - 1
+                        partner_pid[i, k] = pj
+                        partner_row[i, k] = j
+                    count = count + 1
     partner_count[i] = count
     wp.atomic_max(demand, 0, count)
 

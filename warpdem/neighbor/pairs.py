@@ -25,7 +25,8 @@ Invariants:
 - Rows edited by migration or ghost creation (``set_host_rows``) get new entries appended; the
   next build compacts them.
 
-Cost: one counting sort of all rows into cells, then 27 cells per row, then one compaction.
+Cost: one counting sort of all rows into cells, then 27 cells per row (nine runs of three
+consecutive cells), then one compaction.
 """
 
 import logging
