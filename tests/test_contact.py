@@ -50,6 +50,40 @@ def test_separated_spheres_feel_nothing_and_history_clears():
     assert np.abs(sim.owned("force")).max() == 0.0
 
 
+@pytest.mark.parametrize("law", [{}, {"contact_law": "hertz_mindlin", "shear_modulus": 4.0e7,
+                                      "poisson_ratio": 0.25}])
+def test_touching_is_decided_by_the_rounded_overlap_at_the_last_bit(law):
+    """A pair touches exactly when the rounded overlap (R_a + R_b) - |x_b - x_a| is positive,
+    also within a few units in the last place of contact, where the law's early exit on
+    |d|^2 (warpdem/contact/springs.py OPEN_MARGIN) must defer to that test."""
+    rng = np.random.default_rng(7)
+    count = 400
+    r1 = rng.uniform(0.8e-3, 1.2e-3, count)
+    r2 = rng.uniform(0.8e-3, 1.2e-3, count)
+    direction = rng.normal(size=(count, 3))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    # distances within +-40 units of 2^-53 of contact (the last-bit window), and some at
+    # the edge of the margin (2^-41 relative)
+    relative = rng.integers(-40, 41, count) * 2.0**-53
+    relative[::8] = rng.choice([-1.0, 1.0], count // 8) * 2.0**-41
+    lattice = np.stack(np.unravel_index(np.arange(count), (8, 8, 7)), axis=1)
+    first = (lattice - 3.5) * 6.0e-3 + rng.uniform(-1.0e-4, 1.0e-4, (count, 3))
+    second = first + direction * ((r1 + r2) * (1.0 + relative))[:, None]
+    d = second - first  # what the kernel computes, in the same IEEE operations
+    length = np.sqrt((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]) + d[:, 2] * d[:, 2])
+    touching = (r1 + r2) - length > 0.0
+    assert 0 < touching.sum() < count
+    positions = np.empty((2 * count, 3))
+    positions[0::2], positions[1::2] = first, second
+    radii = np.empty(2 * count)
+    radii[0::2], radii[1::2] = r1, r2
+    sim = scene(positions, radii, young=Y, box=0.05, **law)
+    sim.rebuild()
+    sim.compute_forces()
+    felt = np.abs(sim.owned("force")[1::2]).max(axis=1) > 0.0
+    assert np.array_equal(felt, touching)
+
+
 def test_head_on_collision_conserves_energy_without_damping():
     """Conserve kinetic energy in an undamped elastic head-on collision, error O(dt^2)."""
     r = 1.0e-3

@@ -74,6 +74,22 @@ def part(block: SpringHistory, column: int) -> Vec3:
     return Vec3(block[column], block[column + 1], block[column + 2])
 
 
+OPEN_MARGIN = wp.constant(Real(1.0 + 2.0**-40))
+"""|d|^2 > (R_a + R_b)^2 OPEN_MARGIN means |d| > R_a + R_b, so the rounded overlap
+R_a + R_b - |d| is <= 0 as well: the rounded square and product are within a few units of
+2^-52 of the exact ones, and the margin is 2^12 times wider. Entries inside the margin take
+the exact test."""
+
+
+@wp.func
+def forget(history: wp.array(dtype=SpringHistory), k: int):
+    """Clear entry k's history when its contact is open: once, when it opens (a stored normal
+    marks a contact)."""
+    n_old = part(history[k], NORMAL)
+    if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
+        history[k] = SpringHistory()
+
+
 def spring_pair(stiffness):
     """The ``pair`` function of a spring law with this normal force and tangent stiffness."""
 
@@ -100,15 +116,19 @@ def spring_pair(stiffness):
         result.overlap = Real(0.0)
         springs = params.springs
         dt = springs.dt
+        reach = radius[a] + radius[b]
+        # certainly open, decided before the square root: whether a listed pair touches is
+        # close to random from entry to entry, and the mispredicted branch waited for the root
+        if wp.length_sq(d) > reach * reach * OPEN_MARGIN:
+            forget(history, k)
+            return result
         distance = wp.length(d)
-        overlap = radius[a] + radius[b] - distance
+        overlap = reach - distance
+        if overlap <= Real(0.0):
+            forget(history, k)
+            return result
         block = history[k]
         n_old = part(block, NORMAL)
-        if overlap <= Real(0.0):
-            # clear the history once, when the contact opens (a stored normal marks a contact)
-            if n_old[0] != Real(0.0) or n_old[1] != Real(0.0) or n_old[2] != Real(0.0):
-                history[k] = SpringHistory()
-            return result
         n = d * (Real(1.0) / distance)
         law = stiffness(radius[a], radius[b], overlap, params)
         fn = law[0]
