@@ -197,31 +197,43 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                 torque: wp.array(dtype=Vec3), wall_sum: wp.array(dtype=wp.int64),
                 cell_sum: wp.array(dtype=wp.int64)):
         """Scatter form (serial CPU order; see the module notes). Zero force and torque
-        first."""
+        first. Each entry's partner and branch vector are loaded while the entry before it is
+        evaluated: whether a listed pair touches is close to random, and after a mispredicted
+        touching branch the next partner's position was otherwise still to be loaded
+        (docs/performance.md)."""
         a = visit[wp.tid()]
         e0 = row_start[a]
+        e1 = e0 + partner_count[a]
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = wp.static(periodic) and a < owned_count
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
-        for k in range(e0, e0 + partner_count[a]):
-            b = partner_row[k]
-            code = entry_code(k, entry_image)
-            d = to_image(position[b] - x_a, code, cell)
-            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
-                            history)
-            if pair.touching == 1:
-                wp.atomic_add(force, a, -pair.force)
-                wp.atomic_add(torque, a, pair.torque_a)
-                wp.atomic_add(force, b, pair.force)
-                wp.atomic_add(torque, b, pair.torque_b)
-                if stress_sums:
-                    if wp.static(stiffness_sums):
-                        stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
-                                                                    pair.overlap)
-                        touching = touching + 1
-                    add_face_moment(cell, pair.force, code, cell_sum)
+        if e1 > e0:
+            b_next = partner_row[e0]
+            code_next = entry_code(e0, entry_image)
+            d_next = to_image(position[b_next] - x_a, code_next, cell)
+            for k in range(e0, e1):
+                b = b_next
+                code = code_next
+                d = d_next
+                ahead = wp.min(k + 1, e1 - 1)
+                b_next = partner_row[ahead]
+                code_next = entry_code(ahead, entry_image)
+                d_next = to_image(position[b_next] - x_a, code_next, cell)
+                pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
+                                cell, history)
+                if pair.touching == 1:
+                    wp.atomic_add(force, a, -pair.force)
+                    wp.atomic_add(torque, a, pair.torque_a)
+                    wp.atomic_add(force, b, pair.force)
+                    wp.atomic_add(torque, b, pair.torque_b)
+                    if stress_sums:
+                        if wp.static(stiffness_sums):
+                            stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
+                                                                        pair.overlap)
+                            touching = touching + 1
+                        add_face_moment(cell, pair.force, code, cell_sum)
         if wp.static(stiffness_sums):
             if stress_sums:
                 add_row_stiffness(cell, stiffness, touching, cell_sum)
