@@ -424,10 +424,11 @@ class Simulation:
             write_back(self._cell_shear_wanted, shear)
             self.cell_sum.zero_()
         else:
-            # the last launch takes the walls (the scatter kernel or the gather pass)
-            forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
-            forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
             self.wall_sum.zero_()
+            if forces:
+                # the last launch takes the walls (the scatter's wall pass or the gather pass)
+                forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
+                forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
         if not self.pair_gather:
             self.particles.force.zero_()
             self.particles.torque.zero_()

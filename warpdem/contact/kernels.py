@@ -11,10 +11,14 @@ the pair), so two ranks sharing a pair across a boundary compute bit-identical v
 particle must receive its pair forces in ascending partner pid, then its wall forces, whatever
 the decomposition. Two ways give exactly that sum:
 
-- scatter (``scatter``, the CPU default): rows are visited in ascending pid (``visit``) and
-  forces are added to both particles at once. A CPU launch runs serially in thread order, so
-  the adds happen in that order. (wp.atomic_add is a plain add on the CPU; on a GPU it keeps
-  the launch correct but the order, and so the last bits, would then depend on thread timing.)
+- scatter (``scatter`` then ``scatter_walls``, the CPU default): one thread per entry, in
+  the stored order (rows in ascending pid, each row's partners in ascending pid), adds each
+  pair's forces to both particles at once; then each owned row gets its wall forces (no later
+  row lists it: every row lists higher pids only). A CPU launch runs serially in thread order,
+  so the adds happen in that order. (wp.atomic_add is a plain add on the CPU; on a GPU it
+  keeps the launch correct but the order, and so the last bits, would then depend on thread
+  timing.) The steps of a periodic cell that take its stiffness sums, summed per row before
+  rounding, walk the rows instead (``scatter_rows``, the same adds).
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
@@ -47,7 +51,11 @@ from warpdem.types import Real, Vec3
 class LawKernels:
     """The kernels of one law (see ``kernels_for``)."""
 
+    stiffness_sums: bool
+    """A cell's kernels that also take the stiffness sums (the scatter then walks rows)."""
     scatter: wp.Kernel
+    scatter_walls: wp.Kernel
+    scatter_rows: wp.Kernel
     pair_forces: wp.Kernel
     gather_forces: wp.Kernel
     measure_contacts: wp.Kernel
@@ -185,65 +193,88 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
             v_b = v_b + wp.cw_mul(cell.motion[1], d)
         return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
 
+    @wp.func
+    def scatter_pair(a: int, b: int, pair: PairResult, code: int, stress_sums: bool,
+                     cell: Cell, force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3),
+                     cell_sum: wp.array(dtype=wp.int64)):
+        """A touching pair's forces and torques added to a and b (plain adds on the CPU), and
+        in a cell its face moment (an owned row's pair: ``stress_sums``)."""
+        if pair.touching == 1:
+            wp.atomic_add(force, a, -pair.force)
+            wp.atomic_add(torque, a, pair.torque_a)
+            wp.atomic_add(force, b, pair.force)
+            wp.atomic_add(torque, b, pair.torque_b)
+            if stress_sums:
+                add_face_moment(cell, pair.force, code, cell_sum)
+
     @wp.kernel(enable_backward=False, module="unique")
-    def scatter(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+    def scatter(entry_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
                 radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
-                row_start: wp.array(dtype=wp.int32), partner_count: wp.array(dtype=wp.int32),
-                entry_image: wp.array(dtype=wp.int32),
-                owned_count: int, params: Params, cell: Cell, wall_lo: Vec3, wall_hi: Vec3,
-                force_resolution: Real, stiffness_resolution: Real,
-                history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3), wall_sum: wp.array(dtype=wp.int64),
-                cell_sum: wp.array(dtype=wp.int64)):
-        """Scatter form (serial CPU order; see the module notes). Zero force and torque
-        first. Each entry's partner and branch vector are loaded while the entry before it is
-        evaluated: whether a listed pair touches is close to random, and after a mispredicted
-        touching branch the next partner's position was otherwise still to be loaded
+                entry_image: wp.array(dtype=wp.int32), owned_count: int, params: Params,
+                cell: Cell, history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
+                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
+        """Scatter form (serial CPU order; see the module notes), one thread per entry in the
+        stored order (rows in ascending pid, ``entry_row`` the row of each entry), so the adds
+        are those of a walk over the rows. Zero force and torque first; the walls come after
+        (``scatter_walls``). No loop per row: the exit of a loop of a few entries, like
+        whether an entry touches, was close to random and so mispredicted
         (docs/performance.md)."""
+        k = wp.tid()
+        a = entry_row[k]
+        b = partner_row[k]
+        code = entry_code(k, entry_image)
+        d = to_image(position[b] - position[a], code, cell)
+        pair = evaluate(a, b, k, d, velocity[a], velocity, angular_velocity, radius, params,
+                        cell, history)
+        scatter_pair(a, b, pair, code, wp.static(periodic) and a < owned_count, cell, force,
+                     torque, cell_sum)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                      params: Params, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
+                      stiffness_resolution: Real, force: wp.array(dtype=Vec3),
+                      wall_sum: wp.array(dtype=wp.int64)):
+        """Scatter form, after ``scatter``: each owned row's wall forces, added after all its
+        pair forces (every later row lists only higher pids)."""
+        a = wp.tid()
+        push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi, force_resolution,
+                           stiffness_resolution, Vec3(Real(0.0), Real(0.0), Real(0.0)),
+                           wall_sum)
+        if wp.dot(push, push) > Real(0.0):
+            wp.atomic_add(force, a, push)
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def scatter_rows(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                     velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                     radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
+                     row_start: wp.array(dtype=wp.int32),
+                     partner_count: wp.array(dtype=wp.int32),
+                     entry_image: wp.array(dtype=wp.int32), owned_count: int, params: Params,
+                     cell: Cell, history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
+                     torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
+        """Scatter form of the cell's steps that take the stiffness sums, which are summed
+        per owned row before they are rounded (warpdem/cell.py): one thread per row in
+        ``visit`` order, the same adds as ``scatter``. Zero force and torque first."""
         a = visit[wp.tid()]
         e0 = row_start[a]
-        e1 = e0 + partner_count[a]
         x_a = position[a]
         v_a = velocity[a]
-        stress_sums = wp.static(periodic) and a < owned_count
+        stress_sums = a < owned_count
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
-        if e1 > e0:
-            b_next = partner_row[e0]
-            code_next = entry_code(e0, entry_image)
-            d_next = to_image(position[b_next] - x_a, code_next, cell)
-            for k in range(e0, e1):
-                b = b_next
-                code = code_next
-                d = d_next
-                ahead = wp.min(k + 1, e1 - 1)
-                b_next = partner_row[ahead]
-                code_next = entry_code(ahead, entry_image)
-                d_next = to_image(position[b_next] - x_a, code_next, cell)
-                pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params,
-                                cell, history)
-                if pair.touching == 1:
-                    wp.atomic_add(force, a, -pair.force)
-                    wp.atomic_add(torque, a, pair.torque_a)
-                    wp.atomic_add(force, b, pair.force)
-                    wp.atomic_add(torque, b, pair.torque_b)
-                    if stress_sums:
-                        if wp.static(stiffness_sums):
-                            stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force,
-                                                                        pair.overlap)
-                            touching = touching + 1
-                        add_face_moment(cell, pair.force, code, cell_sum)
-        if wp.static(stiffness_sums):
-            if stress_sums:
-                add_row_stiffness(cell, stiffness, touching, cell_sum)
-        if a < owned_count:
-            # after every pair of a (pairs with lower-pid partners were visited earlier)
-            push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi,
-                               force_resolution, stiffness_resolution,
-                               Vec3(Real(0.0), Real(0.0), Real(0.0)), wall_sum)
-            if wp.dot(push, push) > Real(0.0):
-                wp.atomic_add(force, a, push)
+        for k in range(e0, e0 + partner_count[a]):
+            b = partner_row[k]
+            code = entry_code(k, entry_image)
+            d = to_image(position[b] - x_a, code, cell)
+            pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
+                            history)
+            scatter_pair(a, b, pair, code, stress_sums, cell, force, torque, cell_sum)
+            if stress_sums and pair.touching == 1:
+                stiffness = stiffness + pair_axis_stiffness(d, pair.normal_force, pair.overlap)
+                touching = touching + 1
+        if stress_sums:
+            add_row_stiffness(cell, stiffness, touching, cell_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def pair_forces(position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
@@ -380,8 +411,9 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         if c.normal > Real(0.0):
             force_b[i] = c.normal * wp.normalize(d) + c.tangential
 
-    return LawKernels(scatter, pair_forces, gather_forces, measure_contacts, measure_pairs,
-                      entry_forces, wall_branch_forces)
+    return LawKernels(stiffness_sums, scatter, scatter_walls, scatter_rows, pair_forces,
+                      gather_forces, measure_contacts, measure_pairs, entry_forces,
+                      wall_branch_forces)
 
 
 def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell: Cell,
@@ -407,11 +439,23 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                               params, *walls],
                       outputs=[p.force, p.torque, wall_sum], device=p.device, record_cmd=True),
         ]
-    return [wp.launch(kernels.scatter, dim=nl.visit.shape[0],
-                      inputs=[nl.visit, p.position, p.velocity, p.angular_velocity, p.radius,
-                              *lists, p.owned_count, params, cell, *walls],
-                      outputs=[history, p.force, p.torque, wall_sum, cell_sum],
-                      device=p.device, record_cmd=True)]
+    state = [p.position, p.velocity, p.angular_velocity, p.radius]
+    sums = [history, p.force, p.torque, cell_sum]
+    if kernels.stiffness_sums:
+        return [wp.launch(kernels.scatter_rows, dim=nl.visit.shape[0],
+                          inputs=[nl.visit, *state, *lists, p.owned_count, params, cell],
+                          outputs=sums, device=p.device, record_cmd=True)]
+    launches = [wp.launch(kernels.scatter, dim=nl.current.used,
+                          inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
+                                  p.owned_count, params, cell],
+                          outputs=sums, device=p.device, record_cmd=True)]
+    if not cell.periodic:
+        launches.append(wp.launch(kernels.scatter_walls, dim=p.owned_count,
+                                  inputs=[p.position, p.radius, params, *walls],
+                                  outputs=[p.force, wall_sum], device=p.device,
+                                  record_cmd=True))
+    # Warp records nothing for a launch of no threads (no entries, or no walls to test)
+    return [launch for launch in launches if launch is not None]
 
 
 @wp.kernel(enable_backward=False)

@@ -18,7 +18,8 @@ Invariants:
   owner's entries when they are created; a rebuild carries history over by partner pid, so
   rebuild timing never changes results.
 - ``visit`` lists the rows that hold pairs (all but the images of spheres owned here) in
-  ascending pid: the force kernel walks pairs in that order.
+  ascending pid, and ``entry_row`` gives each entry its row: the force kernels walk the pairs
+  in that order.
 - The build writes each row's candidates into a per-row scratch of ``slots`` columns first and
   never truncates silently: the build kernel counts past capacity; the host takes the largest
   demand over all ranks, grows every rank's scratch together and redoes the build.
@@ -183,6 +184,7 @@ class NeighborList:
         self.build_pid = None
         self.demand = wp.zeros(1, dtype=wp.int32, device=device)
         self.visit = wp.zeros(0, dtype=wp.int32, device=device)
+        self.entry_row = wp.zeros(0, dtype=wp.int32, device=device)
         self.entry_image = wp.full(1, SAME_IMAGE, dtype=wp.int32, device=device)
         """Per entry, the packed image difference k_b - k_a of its two rows (a periodic cell;
         warpdem/cell.py ``image_code``, set by ``_resolve_images``); one unread element with
@@ -322,6 +324,8 @@ class NeighborList:
         # images of spheres owned here list nothing: the force kernel skips their rows
         self.visit = wp.array(order[self._self_row[order] < 0], dtype=wp.int32,
                               device=self.device)
+        self.entry_row = wp.array(np.repeat(order, count[order]), dtype=wp.int32,
+                                  device=self.device)
         if self.gather:
             self._index_incoming(total)
         self.builds += 1
@@ -430,7 +434,7 @@ class NeighborList:
         """Every Warp array held (for memory accounting)."""
         out = self.current.arrays() + self.spare.arrays()
         out += [self.build_row, self.build_pid, self.cell_of, self.cell_items, self.visit,
-                self.demand]
+                self.entry_row, self.demand]
         out += [self.incoming_start, self.incoming_count, self.incoming_entry, self.pair_force,
                 self.pair_torque_a, self.pair_torque_b, self.pair_value]
         return out + [getattr(self, name) for name in ("cell_count", "cell_start", "cell_cursor")
