@@ -47,6 +47,11 @@ from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.types import Real, Vec3
 
 
+ENTRIES_PER_THREAD = wp.constant(64)
+"""Consecutive entries one thread of the scatter kernel walks (the CPU runs its threads in
+order, so any count gives the same adds; 32-256 were about equally fast, docs/performance.md)."""
+
+
 @dataclass(frozen=True)
 class LawKernels:
     """The kernels of one law (see ``kernels_for``)."""
@@ -211,24 +216,38 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
     def scatter(entry_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
                 radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
-                entry_image: wp.array(dtype=wp.int32), owned_count: int, params: Params,
-                cell: Cell, history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
-        """Scatter form (serial CPU order; see the module notes), one thread per entry in the
-        stored order (rows in ascending pid, ``entry_row`` the row of each entry), so the adds
-        are those of a walk over the rows. Zero force and torque first; the walls come after
-        (``scatter_walls``). No loop per row: the exit of a loop of a few entries, like
-        whether an entry touches, was close to random and so mispredicted
+                entry_image: wp.array(dtype=wp.int32), entry_count: int, owned_count: int,
+                params: Params, cell: Cell, history: wp.array(dtype=History),
+                force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3),
+                cell_sum: wp.array(dtype=wp.int64)):
+        """Scatter form (serial CPU order; see the module notes): each thread walks the next
+        ENTRIES_PER_THREAD entries in the stored order (rows in ascending pid, ``entry_row``
+        the row of each entry), so the adds are those of a walk over the rows. Zero force and
+        torque first; the walls come after (``scatter_walls``). No loop per row: its exit,
+        after a few entries, was close to random and so mispredicted, like whether an entry
+        touches; each entry's row, partner and branch vector are loaded while the entry
+        before it is evaluated, so after a mispredicted touching test they are on their way
         (docs/performance.md)."""
-        k = wp.tid()
-        a = entry_row[k]
-        b = partner_row[k]
-        code = entry_code(k, entry_image)
-        d = to_image(position[b] - position[a], code, cell)
-        pair = evaluate(a, b, k, d, velocity[a], velocity, angular_velocity, radius, params,
-                        cell, history)
-        scatter_pair(a, b, pair, code, wp.static(periodic) and a < owned_count, cell, force,
-                     torque, cell_sum)
+        k0 = wp.tid() * ENTRIES_PER_THREAD
+        k1 = wp.min(k0 + ENTRIES_PER_THREAD, entry_count)
+        a_next = entry_row[k0]
+        b_next = partner_row[k0]
+        code_next = entry_code(k0, entry_image)
+        d_next = to_image(position[b_next] - position[a_next], code_next, cell)
+        for k in range(k0, k1):
+            a = a_next
+            b = b_next
+            code = code_next
+            d = d_next
+            ahead = wp.min(k + 1, k1 - 1)
+            a_next = entry_row[ahead]
+            b_next = partner_row[ahead]
+            code_next = entry_code(ahead, entry_image)
+            d_next = to_image(position[b_next] - position[a_next], code_next, cell)
+            pair = evaluate(a, b, k, d, velocity[a], velocity, angular_velocity, radius,
+                            params, cell, history)
+            scatter_pair(a, b, pair, code, wp.static(periodic) and a < owned_count, cell,
+                         force, torque, cell_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
@@ -255,18 +274,29 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                      torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
         """Scatter form of the cell's steps that take the stiffness sums, which are summed
         per owned row before they are rounded (warpdem/cell.py): one thread per row in
-        ``visit`` order, the same adds as ``scatter``. Zero force and torque first."""
+        ``visit`` order, the same adds as ``scatter``, each entry loaded ahead as there. Zero
+        force and torque first."""
         a = visit[wp.tid()]
         e0 = row_start[a]
+        e1 = e0 + partner_count[a]
         x_a = position[a]
         v_a = velocity[a]
         stress_sums = a < owned_count
         stiffness = Vec3(Real(0.0), Real(0.0), Real(0.0))
         touching = int(0)
-        for k in range(e0, e0 + partner_count[a]):
-            b = partner_row[k]
-            code = entry_code(k, entry_image)
-            d = to_image(position[b] - x_a, code, cell)
+        if e1 == e0:
+            return
+        b_next = partner_row[e0]
+        code_next = entry_code(e0, entry_image)
+        d_next = to_image(position[b_next] - x_a, code_next, cell)
+        for k in range(e0, e1):
+            b = b_next
+            code = code_next
+            d = d_next
+            ahead = wp.min(k + 1, e1 - 1)
+            b_next = partner_row[ahead]
+            code_next = entry_code(ahead, entry_image)
+            d_next = to_image(position[b_next] - x_a, code_next, cell)
             pair = evaluate(a, b, k, d, v_a, velocity, angular_velocity, radius, params, cell,
                             history)
             scatter_pair(a, b, pair, code, stress_sums, cell, force, torque, cell_sum)
@@ -445,9 +475,10 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
         return [wp.launch(kernels.scatter_rows, dim=nl.visit.shape[0],
                           inputs=[nl.visit, *state, *lists, p.owned_count, params, cell],
                           outputs=sums, device=p.device, record_cmd=True)]
-    launches = [wp.launch(kernels.scatter, dim=nl.current.used,
+    entries = nl.current.used
+    launches = [wp.launch(kernels.scatter, dim=-(-entries // ENTRIES_PER_THREAD),
                           inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
-                                  p.owned_count, params, cell],
+                                  entries, p.owned_count, params, cell],
                           outputs=sums, device=p.device, record_cmd=True)]
     if not cell.periodic:
         launches.append(wp.launch(kernels.scatter_walls, dim=p.owned_count,
