@@ -11,10 +11,11 @@ the pair), so two ranks sharing a pair across a boundary compute bit-identical v
 particle must receive its pair forces in ascending partner pid, then its wall forces, whatever
 the decomposition. Two ways give exactly that sum:
 
-- scatter (``scatter`` then ``scatter_walls``, the CPU default): one thread per entry, in
-  the stored order (rows in ascending pid, each row's partners in ascending pid), adds each
-  pair's forces to both particles at once; then each owned row gets its wall forces (no later
-  row lists it: every row lists higher pids only). A CPU launch runs serially in thread order,
+- scatter (``scatter`` then ``scatter_walls``, the CPU default): the threads walk the entries
+  in the stored order (rows in ascending pid, each row's partners in ascending pid;
+  ENTRIES_PER_THREAD consecutive entries each) and add each pair's forces to both particles
+  at once; then each owned row gets its wall forces (no later row lists it: every row lists
+  higher pids only). A CPU launch runs serially in thread order,
   so the adds happen in that order. (wp.atomic_add is a plain add on the CPU; on a GPU it
   keeps the launch correct but the order, and so the last bits, would then depend on thread
   timing.) The steps of a periodic cell that take its stiffness sums, summed per row before
