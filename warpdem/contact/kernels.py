@@ -15,11 +15,11 @@ the decomposition. Two ways give exactly that sum:
   in the stored order (rows in ascending pid, each row's partners in ascending pid;
   ENTRIES_PER_THREAD consecutive entries each) and add each pair's forces to both particles
   at once; then each owned row gets its wall forces (no later row lists it: every row lists
-  higher pids only). A CPU launch runs serially in thread order,
-  so the adds happen in that order. (wp.atomic_add is a plain add on the CPU; on a GPU it
-  keeps the launch correct but the order, and so the last bits, would then depend on thread
-  timing.) The steps of a periodic cell that take its stiffness sums, summed per row before
-  rounding, walk the rows instead (``scatter_rows``, the same adds).
+  higher pids only). A CPU launch runs serially in thread order, so the adds happen in that
+  order. (wp.atomic_add is a plain add on the CPU; on a GPU it keeps the launch correct but
+  the order, and so the last bits, would then depend on thread timing.) The steps of a
+  periodic cell that take its stiffness sums, summed per row before rounding, walk the rows
+  instead (``scatter_rows``, the same adds).
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row

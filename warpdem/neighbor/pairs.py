@@ -18,8 +18,9 @@ Invariants:
   owner's entries when they are created; a rebuild carries history over by partner pid, so
   rebuild timing never changes results.
 - ``visit`` lists the rows that hold pairs (all but the images of spheres owned here) in
-  ascending pid, and ``entry_row`` gives each entry its row: the force kernels walk the pairs
-  in that order.
+  ascending pid, and ``entry_row`` gives each entry its row (the scatter form's; the gather
+  form indexes each row's incoming entries instead): the force kernels walk the pairs in that
+  order.
 - The build writes each row's candidates into a per-row scratch of ``slots`` columns first and
   never truncates silently: the build kernel counts past capacity; the host takes the largest
   demand over all ranks, grows every rank's scratch together and redoes the build.
@@ -324,10 +325,11 @@ class NeighborList:
         # images of spheres owned here list nothing: the force kernel skips their rows
         self.visit = wp.array(order[self._self_row[order] < 0], dtype=wp.int32,
                               device=self.device)
-        self.entry_row = wp.array(np.repeat(order, count[order]), dtype=wp.int32,
-                                  device=self.device)
         if self.gather:
             self._index_incoming(total)
+        else:
+            self.entry_row = wp.array(np.repeat(order, count[order]), dtype=wp.int32,
+                                      device=self.device)
         self.builds += 1
         self.version += 1
 
