@@ -60,6 +60,8 @@ class LawKernels:
     stiffness_sums: bool
     """A cell's kernels that also take the stiffness sums (the scatter then walks rows)."""
     scatter: wp.Kernel
+    scatter_native: wp.Kernel | None
+    """The law's ``native_scatter`` in ``scatter``'s place (the same bits; CPU, walls only)."""
     scatter_walls: wp.Kernel
     scatter_rows: wp.Kernel
     pair_forces: wp.Kernel
@@ -249,6 +251,24 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                             params, cell, history)
             scatter_pair(a, b, pair, code, wp.static(periodic) and a < owned_count, cell,
                          force, torque, cell_sum)
+
+    scatter_native = None
+    if law.native_scatter is not None and not periodic:
+        native_scatter = law.native_scatter
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def scatter_native(entry_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                           velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                           radius: wp.array(dtype=Real), partner_row: wp.array(dtype=wp.int32),
+                           entry_image: wp.array(dtype=wp.int32), entry_count: int,
+                           owned_count: int, params: Params, cell: Cell,
+                           history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
+                           torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
+            """``scatter`` with the law's native walk (the same launch arguments and bits)."""
+            k0 = wp.tid() * ENTRIES_PER_THREAD
+            native_scatter(k0, wp.min(k0 + ENTRIES_PER_THREAD, entry_count), entry_row,
+                           partner_row, position, velocity, angular_velocity, radius, params,
+                           history, force, torque)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
@@ -442,8 +462,8 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         if c.normal > Real(0.0):
             force_b[i] = c.normal * wp.normalize(d) + c.tangential
 
-    return LawKernels(stiffness_sums, scatter, scatter_walls, scatter_rows, pair_forces,
-                      gather_forces, measure_contacts, measure_pairs, entry_forces,
+    return LawKernels(stiffness_sums, scatter, scatter_native, scatter_walls, scatter_rows,
+                      pair_forces, gather_forces, measure_contacts, measure_pairs, entry_forces,
                       wall_branch_forces)
 
 
@@ -477,7 +497,12 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                           inputs=[nl.visit, *state, *lists, p.owned_count, params, cell],
                           outputs=sums, device=p.device, record_cmd=True)]
     entries = nl.current.used
-    launches = [wp.launch(kernels.scatter, dim=-(-entries // ENTRIES_PER_THREAD),
+    walk = kernels.scatter
+    if kernels.scatter_native is not None and wp.get_device(p.device).is_cpu:
+        walk = kernels.scatter_native
+        if not all(a.is_contiguous for a in [nl.entry_row, nl.partner_row, *state, *sums]):
+            raise RuntimeError("the native scatter walk needs contiguous arrays")
+    launches = [wp.launch(walk, dim=-(-entries // ENTRIES_PER_THREAD),
                           inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
                                   entries, p.owned_count, params, cell],
                           outputs=sums, device=p.device, record_cmd=True)]

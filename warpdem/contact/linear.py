@@ -8,6 +8,7 @@ import math
 import warp as wp
 
 from warpdem.contact.laws import normal_stiffness
+from warpdem.contact.linear_walk import scatter_entries
 from warpdem.contact.model import ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
@@ -76,4 +77,5 @@ LAW = ContactLaw(
     wall=linear_wall, check=check, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: material.young_modulus * r_mean,
     mean_pair_stiffness=lambda material, r_mean: (material.young_modulus * r_mean,
-                                                  material.stiffness_ratio))
+                                                  material.stiffness_ratio),
+    native_scatter=scatter_entries(LinearParams))

@@ -1,0 +1,235 @@
+"""The linear spring law's scatter walk on the CPU in native code (a Warp native snippet),
+four touching entries at a time in SIMD lanes.
+
+The law is warpdem/contact/linear.py's normal spring with the springs of
+warpdem/contact/springs.py. Warp's CPU code generation never packs one thread's work across
+pairs, and SIMD through ``wp.vec4d`` lanes was 2.4-2.6 times slower than scalar code
+(docs/performance.md), so this walk is written once more in C++ with the compiler's vector
+types (``vector_size(32)``: four float64 lanes, AVX2 on x86-64, any other target split by the
+compiler). It gives the same bits as the Warp scatter kernel of the same law:
+
+- every value is computed with the same IEEE operations in the same order as ``pair`` of
+  warpdem/contact/springs.py (a lane does what a scalar would); Warp's CPU compiler does not
+  contract a multiply and an add into one FMA, in its kernels or here;
+- the lanes are touching entries only, in the stored order: a first pass over the thread's
+  entries (four at a time) tests which touch, clears the history of an entry that opened and
+  lists the touching ones; the second evaluates the law on the list, four at a time, and adds
+  each entry's forces to both particles in list order, so the adds are the row walk's
+  (warpdem/contact/kernels.py). A last group's unused lanes repeat its last entry: they
+  store that entry's history again and add -0.0, which leaves every value as it was;
+- the open test is the exact one (the rounded overlap R_a + R_b - |d| > 0); the Warp law's
+  early squared-distance test only chooses the branch sooner and implies the same answer.
+
+``tests/test_contact.py`` checks the bits against the Warp kernel, with and without rolling,
+twisting and the plastic rolling cap. Used for walled samples on the CPU; a periodic cell, a
+GPU and other laws run the Warp kernels.
+"""
+
+import warp as wp
+
+from warpdem.contact.kernels import ENTRIES_PER_THREAD
+from warpdem.contact.springs import SpringHistory
+from warpdem.types import Real, Vec3
+
+_SNIPPET = r"""
+#if defined(__CUDA_ARCH__)
+    // CPU only: record_force_launches (warpdem/contact/kernels.py) never launches it elsewhere
+#else
+    typedef double v4 __attribute__((vector_size(32)));
+    typedef long long m4 __attribute__((vector_size(32)));
+    struct V3 { v4 x, y, z; };
+    auto vadd = [](V3 a, V3 b) { return V3{a.x + b.x, a.y + b.y, a.z + b.z}; };
+    auto vsub = [](V3 a, V3 b) { return V3{a.x - b.x, a.y - b.y, a.z - b.z}; };
+    auto vscale = [](V3 a, v4 s) { return V3{a.x * s, a.y * s, a.z * s}; };
+    // wp.dot, wp.cross and wp.length in the association of Warp's vec.h
+    auto vdot = [](V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; };
+    auto vcross = [](V3 a, V3 b) {
+        return V3{a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; };
+    auto vlength = [](V3 a) {
+        v4 s = a.x * a.x; s += a.y * a.y; s += a.z * a.z;
+        return __builtin_elementwise_sqrt(s); };
+    auto vsel = [](m4 m, V3 a, V3 b) { return V3{m ? a.x : b.x, m ? a.y : b.y, m ? a.z : b.z}; };
+    const v4 zero = {0.0, 0.0, 0.0, 0.0};
+    const v4 negative_zero = {-0.0, -0.0, -0.0, -0.0};
+    const v4 one = {1.0, 1.0, 1.0, 1.0};
+    const v4 half = {0.5, 0.5, 0.5, 0.5};
+    // warpdem/contact/laws.py capped and rotate_history
+    auto capped = [&](V3 v, v4 limit) {
+        v4 magnitude = vlength(v);
+        m4 slides = (magnitude > limit) & (magnitude > zero);
+        return vsel(slides, vscale(v, limit / magnitude), v); };
+    auto rotate = [&](V3 v, V3 n_old, V3 n, v4 spin_dt) {
+        v = vsub(v, vcross(v, vcross(n_old, n)));
+        v = vsub(v, vcross(v, vscale(n, spin_dt)));
+        return vsub(v, vscale(n, vdot(v, n))); };
+
+    const int* row = (const int*)entry_row.data;
+    const int* partner = (const int*)partner_row.data;
+    const double* X = (const double*)position.data;
+    const double* V = (const double*)velocity.data;
+    const double* W = (const double*)angular_velocity.data;
+    const double* R = (const double*)radius.data;
+    double* H = (double*)history.data;
+    double* F = (double*)force.data;
+    double* T = (double*)torque.data;
+#define GATHER3(P, I) V3{v4{P[3 * I[0]], P[3 * I[1]], P[3 * I[2]], P[3 * I[3]]}, \
+                         v4{P[3 * I[0] + 1], P[3 * I[1] + 1], P[3 * I[2] + 1], P[3 * I[3] + 1]}, \
+                         v4{P[3 * I[0] + 2], P[3 * I[1] + 2], P[3 * I[2] + 2], P[3 * I[3] + 2]}}
+#define HISTORY(j) v4{h[0][j], h[1][j], h[2][j], h[3][j]}
+#define LANE_MASK(first, end) m4{(first) + 0 < (end) ? -1LL : 0LL, (first) + 1 < (end) ? -1LL : 0LL, \
+                               (first) + 2 < (end) ? -1LL : 0LL, (first) + 3 < (end) ? -1LL : 0LL}
+
+    // pass 1: which entries touch (listed in order), and the history of those that opened
+    int listed[LIST_SIZE], list_a[LIST_SIZE], list_b[LIST_SIZE];
+    double list_dx[LIST_SIZE], list_dy[LIST_SIZE], list_dz[LIST_SIZE], list_distance[LIST_SIZE];
+    int count = 0;
+    for (int k = k0; k < k1; k += 4) {
+        int K[4], A[4], B[4];
+        for (int l = 0; l < 4; ++l) {
+            K[l] = k + l < k1 ? k + l : k1 - 1;
+            A[l] = row[K[l]];
+            B[l] = partner[K[l]];
+        }
+        V3 d = vsub(GATHER3(X, B), GATHER3(X, A));
+        v4 reach = v4{R[A[0]], R[A[1]], R[A[2]], R[A[3]]} + v4{R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
+        v4 distance = vlength(d);
+        // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
+        m4 inside = LANE_MASK(k, k1);
+        m4 touching = (reach - distance > zero) & inside;
+        const double* h[4] = {H + 10 * K[0], H + 10 * K[1], H + 10 * K[2], H + 10 * K[3]};
+        // a stored normal marks last step's contact (springs.py forget)
+        m4 opened = ((HISTORY(7) != zero) | (HISTORY(8) != zero) | (HISTORY(9) != zero))
+                    & ~touching & inside;
+        if (__builtin_expect((opened[0] | opened[1] | opened[2] | opened[3]) != 0, 0)) {
+            for (int l = 0; l < 4; ++l)
+                if (opened[l])
+                    for (int j = 0; j < 10; ++j) H[10 * K[l] + j] = 0.0;
+        }
+#pragma clang loop unroll(full)
+        for (int l = 0; l < 4; ++l) {
+            listed[count] = K[l]; list_a[count] = A[l]; list_b[count] = B[l];
+            list_dx[count] = d.x[l]; list_dy[count] = d.y[l]; list_dz[count] = d.z[l];
+            list_distance[count] = distance[l];
+            count -= (int)touching[l];
+        }
+    }
+
+    // pass 2: the law on the touching entries, four at a time; adds in list order
+    const double two_young = 2.0 * young;
+    const double half_dt = 0.5 * dt;
+    const v4 dt4 = {dt, dt, dt, dt};
+    for (int g = 0; g < count; g += 4) {
+        int L[4], A[4], B[4];
+        const double* h[4];
+        for (int l = 0; l < 4; ++l) {
+            L[l] = g + l < count ? g + l : count - 1;
+            A[l] = list_a[L[l]];
+            B[l] = list_b[L[l]];
+            h[l] = H + 10 * listed[L[l]];
+        }
+        V3 d = V3{v4{list_dx[L[0]], list_dx[L[1]], list_dx[L[2]], list_dx[L[3]]},
+                  v4{list_dy[L[0]], list_dy[L[1]], list_dy[L[2]], list_dy[L[3]]},
+                  v4{list_dz[L[0]], list_dz[L[1]], list_dz[L[2]], list_dz[L[3]]}};
+        v4 distance = {list_distance[L[0]], list_distance[L[1]], list_distance[L[2]],
+                       list_distance[L[3]]};
+        v4 ra = {R[A[0]], R[A[1]], R[A[2]], R[A[3]]};
+        v4 rb = {R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
+        v4 overlap = (ra + rb) - distance;
+        V3 n_old = V3{HISTORY(7), HISTORY(8), HISTORY(9)};
+        V3 n = vscale(d, one / distance);
+        // linear.py linear_stiffness: k_n = 2 Y R_a R_b / (R_a + R_b), F_n = k_n u, k_s = alpha k_n
+        v4 kn = two_young * ra * rb / (ra + rb);
+        v4 fn = kn * overlap;
+        v4 ks = stiffness_ratio * kn;
+        V3 v_a = GATHER3(V, A), v_b = GATHER3(V, B);
+        V3 w_a = GATHER3(W, A), w_b = GATHER3(W, B);
+        V3 branch_a = vscale(n, ra - half * overlap);
+        V3 branch_b = vscale(n, -(rb - half * overlap));
+        V3 v_rel = vsub(vadd(v_b, vcross(w_b, branch_b)), vadd(v_a, vcross(w_a, branch_a)));
+        V3 du = vscale(vsub(v_rel, vscale(n, vdot(v_rel, n))), dt4);
+        v4 spin_dt = half_dt * vdot(vadd(w_a, w_b), n);
+        V3 fs_old = V3{HISTORY(0), HISTORY(1), HISTORY(2)};
+        V3 mr_old = V3{HISTORY(3), HISTORY(4), HISTORY(5)};
+        m4 carried = vdot(n_old, n_old) > zero;
+        fs_old = vsel(carried, rotate(fs_old, n_old, n, spin_dt), fs_old);
+        mr_old = vsel(carried, rotate(mr_old, n_old, n, spin_dt), mr_old);
+        V3 fs = capped(vsub(fs_old, vscale(du, ks)), tan_friction * fn);
+        V3 rotation = vscale(vsub(w_b, w_a), dt4);
+        v4 twist_angle = vdot(rotation, n);
+        V3 moment = V3{zero, zero, zero};
+        v4 mt = zero;
+        if (rolling_stiffness > 0.0) {
+            v4 kr = rolling_stiffness * ra * rb * ks;
+            V3 m = vsub(mr_old, vscale(vsub(rotation, vscale(n, twist_angle)), kr));
+            moment = m;
+            if (rolling_plastic >= 0.0) {
+                v4 limit = rolling_plastic * (ra < rb ? ra : rb) * fn;
+                moment = vsel(limit >= zero, capped(m, limit), m);
+            }
+        }
+        if (twisting_stiffness > 0.0) {
+            v4 ktw = twisting_stiffness * ra * rb * ks;
+            mt = HISTORY(6) - ktw * twist_angle;
+        }
+        V3 f_b = vadd(vscale(n, fn), fs);
+        V3 m_total = vadd(moment, vscale(n, mt));
+        V3 f_a = V3{-f_b.x, -f_b.y, -f_b.z};
+        V3 t_a = vsub(vcross(branch_a, f_a), m_total);
+        V3 t_b = vadd(vcross(branch_b, f_b), m_total);
+        m4 used = LANE_MASK(g, count);
+        V3 nothing = V3{negative_zero, negative_zero, negative_zero};
+        f_a = vsel(used, f_a, nothing);
+        f_b = vsel(used, f_b, nothing);
+        t_a = vsel(used, t_a, nothing);
+        t_b = vsel(used, t_b, nothing);
+#pragma clang loop unroll(full)
+        for (int l = 0; l < 4; ++l) {
+            double* hk = H + 10 * listed[L[l]];
+            hk[0] = fs.x[l]; hk[1] = fs.y[l]; hk[2] = fs.z[l];
+            hk[3] = moment.x[l]; hk[4] = moment.y[l]; hk[5] = moment.z[l];
+            hk[6] = mt[l]; hk[7] = n.x[l]; hk[8] = n.y[l]; hk[9] = n.z[l];
+            int a = A[l], b = B[l];
+            F[3 * a] += f_a.x[l]; F[3 * a + 1] += f_a.y[l]; F[3 * a + 2] += f_a.z[l];
+            T[3 * a] += t_a.x[l]; T[3 * a + 1] += t_a.y[l]; T[3 * a + 2] += t_a.z[l];
+            F[3 * b] += f_b.x[l]; F[3 * b + 1] += f_b.y[l]; F[3 * b + 2] += f_b.z[l];
+            T[3 * b] += t_b.x[l]; T[3 * b + 1] += t_b.y[l]; T[3 * b + 2] += t_b.z[l];
+        }
+    }
+#undef GATHER3
+#undef HISTORY
+#undef LANE_MASK
+#endif
+""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4))
+
+
+@wp.func_native(_SNIPPET)
+def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
+                 partner_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                 radius: wp.array(dtype=Real), history: wp.array(dtype=SpringHistory),
+                 force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3), young: Real,
+                 stiffness_ratio: Real, tan_friction: Real, rolling_stiffness: Real,
+                 rolling_plastic: Real, twisting_stiffness: Real, dt: Real):
+    """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring law's
+    forces and torques added to both particles of each touching entry, in the stored order,
+    and each entry's history updated (see the module notes). Arrays contiguous."""
+    ...
+
+
+def scatter_entries(params_type):
+    """The law's ``native_scatter`` (warpdem/contact/model.py) for its params struct."""
+
+    @wp.func
+    def scatter(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
+                partner_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                radius: wp.array(dtype=Real), params: params_type,
+                history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
+                torque: wp.array(dtype=Vec3)):
+        springs = params.springs
+        walk_entries(k0, k1, entry_row, partner_row, position, velocity, angular_velocity,
+                     radius, history, force, torque, params.young, params.stiffness_ratio,
+                     springs.tan_friction, springs.rolling_stiffness, springs.rolling_plastic,
+                     springs.twisting_stiffness, springs.dt)
+
+    return scatter
