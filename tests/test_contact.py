@@ -1,5 +1,6 @@
 """Linear contact law against closed-form results (paper eqs. 1-6, docs/physics.md)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -268,3 +269,50 @@ def test_global_damping_removes_energy_as_predicted(damping):
     # O(dt / duration) ~ 1e-3
     assert ratio == pytest.approx(expected, rel=5e-3)
     assert v[0] > 0
+
+
+@pytest.mark.parametrize("material", [
+    {},
+    {"friction_angle_deg": 30.0, "stiffness_ratio": 0.5, "rolling_stiffness": 0.3},
+    {"friction_angle_deg": 30.0, "stiffness_ratio": 0.5, "rolling_stiffness": 0.3,
+     "rolling_plastic_coefficient": 0.05, "twisting_stiffness": 0.2},
+])
+def test_native_walk_gives_the_warp_walk_bits(material):
+    """The linear law's native walk (warpdem/contact/linear_walk.py, four entries per SIMD
+    group) and the Warp scatter kernel, each stepping the same jostling cloud: positions,
+    velocities, spins and every pair's history bit for bit at every 10th step, while contacts
+    form, slide, roll and open (the native walk must make no rounding of its own)."""
+    rng = np.random.default_rng(7)
+    r = 1.0e-3
+    grid = np.stack(np.meshgrid(*[np.arange(6)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    positions = grid * 2.0 * r + rng.uniform(-0.08 * r, 0.08 * r, grid.shape)
+    # and, with the highest pids, an isolated pair that touches throughout: the list's last
+    # entry, so a part-filled last group of four holds a sliding and rolling contact
+    positions = np.vstack([positions, [[0.05, 0.0, 0.0], [0.05 + 2.0 * r - 1.0e-5, 0.0, 0.0]]])
+    radii = np.append(r * rng.uniform(0.97, 1.03, len(grid)), [r, r])
+    velocities = np.vstack([rng.uniform(-1.0, 1.0, grid.shape), [[0, 0, 0], [0, 0.5, 0]]])
+    spins = np.vstack([rng.uniform(-1.0e3, 1.0e3, grid.shape), [[0, 0, 200], [0, 300, 0]]])
+    sims = [scene(positions, radii, young=Y, box=0.1, velocities=velocities,
+                  angular_velocities=spins, **material) for _ in range(2)]
+    native, warp = sims
+    warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)
+    # touching pairs (pid, pid) per block; contacts that opened; blocks that end with a
+    # part-filled group holding the last entry
+    touching, opened, part_filled = [], 0, 0
+    for block in range(30):
+        for sim in sims:
+            sim.step(10)
+        assert native._record()["forces"][0].kernel is native.kernels.scatter_native
+        assert warp._record()["forces"][0].kernel is warp.kernels.scatter
+        for name in ("position", "velocity", "angular_velocity"):
+            a, b = (getattr(sim.particles, name).numpy() for sim in sims)
+            assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
+        a, b = (sim.neighbor.current.history.numpy() for sim in sims)
+        assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, "history")
+        nl, pid = native.neighbor, native.particles.pid.numpy()
+        held = np.nonzero(np.abs(a[:nl.current.used, 7]) > 0)[0]
+        now = set(zip(pid[nl.entry_row.numpy()[held]], pid[nl.partner_row.numpy()[held]]))
+        opened += len(touching[-1] - now) if touching else 0
+        touching.append(now)
+        part_filled += nl.current.used % 4 != 0 and nl.current.used - 1 in held
+    assert min(len(t) for t in touching) > 100 and opened > 5 and part_filled > 0
