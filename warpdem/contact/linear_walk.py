@@ -49,6 +49,23 @@ _SNIPPET = r"""
         v4 s = a.x * a.x; s += a.y * a.y; s += a.z * a.z;
         return __builtin_elementwise_sqrt(s); };
     auto vsel = [](m4 m, V3 a, V3 b) { return V3{m ? a.x : b.x, m ? a.y : b.y, m ? a.z : b.z}; };
+    // unaligned loads and stores of 4 and 2 doubles, and the 4 x 4 transpose
+    typedef double v4u __attribute__((vector_size(32), aligned(8)));
+    typedef double v2u __attribute__((vector_size(16), aligned(8)));
+    struct Q { v4 c0, c1, c2, c3; };
+    auto transpose = [](v4 r0, v4 r1, v4 r2, v4 r3) {
+        v4 t0 = __builtin_shufflevector(r0, r1, 0, 4, 2, 6);
+        v4 t1 = __builtin_shufflevector(r0, r1, 1, 5, 3, 7);
+        v4 t2 = __builtin_shufflevector(r2, r3, 0, 4, 2, 6);
+        v4 t3 = __builtin_shufflevector(r2, r3, 1, 5, 3, 7);
+        return Q{__builtin_shufflevector(t0, t2, 0, 1, 4, 5), __builtin_shufflevector(t1, t3, 0, 1, 4, 5),
+                 __builtin_shufflevector(t0, t2, 2, 3, 6, 7), __builtin_shufflevector(t1, t3, 2, 3, 6, 7)}; };
+    // the vectors P[3 i], i in I, in lanes: (x, y) pairs, then z
+    auto gather = [](const double* P, const int* I) {
+        v4 a = __builtin_shufflevector(*(const v2u*)(P + 3 * I[0]), *(const v2u*)(P + 3 * I[1]), 0, 1, 2, 3);
+        v4 b = __builtin_shufflevector(*(const v2u*)(P + 3 * I[2]), *(const v2u*)(P + 3 * I[3]), 0, 1, 2, 3);
+        return V3{__builtin_shufflevector(a, b, 0, 2, 4, 6), __builtin_shufflevector(a, b, 1, 3, 5, 7),
+                  v4{P[3 * I[0] + 2], P[3 * I[1] + 2], P[3 * I[2] + 2], P[3 * I[3] + 2]}}; };
     const v4 zero = {0.0, 0.0, 0.0, 0.0};
     const v4 negative_zero = {-0.0, -0.0, -0.0, -0.0};
     const v4 one = {1.0, 1.0, 1.0, 1.0};
@@ -72,9 +89,6 @@ _SNIPPET = r"""
     double* H = (double*)history.data;
     double* F = (double*)force.data;
     double* T = (double*)torque.data;
-#define GATHER3(P, I) V3{v4{P[3 * I[0]], P[3 * I[1]], P[3 * I[2]], P[3 * I[3]]}, \
-                         v4{P[3 * I[0] + 1], P[3 * I[1] + 1], P[3 * I[2] + 1], P[3 * I[3] + 1]}, \
-                         v4{P[3 * I[0] + 2], P[3 * I[1] + 2], P[3 * I[2] + 2], P[3 * I[3] + 2]}}
 #define HISTORY(j) v4{h[0][j], h[1][j], h[2][j], h[3][j]}
 #define LANE_MASK(first, end) m4{(first) + 0 < (end) ? -1LL : 0LL, (first) + 1 < (end) ? -1LL : 0LL, \
                                (first) + 2 < (end) ? -1LL : 0LL, (first) + 3 < (end) ? -1LL : 0LL}
@@ -90,7 +104,7 @@ _SNIPPET = r"""
             A[l] = row[K[l]];
             B[l] = partner[K[l]];
         }
-        V3 d = vsub(GATHER3(X, B), GATHER3(X, A));
+        V3 d = vsub(gather(X, B), gather(X, A));
         v4 reach = v4{R[A[0]], R[A[1]], R[A[2]], R[A[3]]} + v4{R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
         v4 distance = vlength(d);
         // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
@@ -135,21 +149,28 @@ _SNIPPET = r"""
         v4 ra = {R[A[0]], R[A[1]], R[A[2]], R[A[3]]};
         v4 rb = {R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
         v4 overlap = (ra + rb) - distance;
-        V3 n_old = V3{HISTORY(7), HISTORY(8), HISTORY(9)};
+        // the four history blocks, transposed into lanes
+        Q h03 = transpose(*(const v4u*)h[0], *(const v4u*)h[1], *(const v4u*)h[2], *(const v4u*)h[3]);
+        Q h47 = transpose(*(const v4u*)(h[0] + 4), *(const v4u*)(h[1] + 4), *(const v4u*)(h[2] + 4),
+                          *(const v4u*)(h[3] + 4));
+        v4 h89a = __builtin_shufflevector(*(const v2u*)(h[0] + 8), *(const v2u*)(h[1] + 8), 0, 1, 2, 3);
+        v4 h89b = __builtin_shufflevector(*(const v2u*)(h[2] + 8), *(const v2u*)(h[3] + 8), 0, 1, 2, 3);
+        V3 n_old = V3{h47.c3, __builtin_shufflevector(h89a, h89b, 0, 2, 4, 6),
+                      __builtin_shufflevector(h89a, h89b, 1, 3, 5, 7)};
         V3 n = vscale(d, one / distance);
         // linear.py linear_stiffness: k_n = 2 Y R_a R_b / (R_a + R_b), F_n = k_n u, k_s = alpha k_n
         v4 kn = two_young * ra * rb / (ra + rb);
         v4 fn = kn * overlap;
         v4 ks = stiffness_ratio * kn;
-        V3 v_a = GATHER3(V, A), v_b = GATHER3(V, B);
-        V3 w_a = GATHER3(W, A), w_b = GATHER3(W, B);
+        V3 v_a = gather(V, A), v_b = gather(V, B);
+        V3 w_a = gather(W, A), w_b = gather(W, B);
         V3 branch_a = vscale(n, ra - half * overlap);
         V3 branch_b = vscale(n, -(rb - half * overlap));
         V3 v_rel = vsub(vadd(v_b, vcross(w_b, branch_b)), vadd(v_a, vcross(w_a, branch_a)));
         V3 du = vscale(vsub(v_rel, vscale(n, vdot(v_rel, n))), dt4);
         v4 spin_dt = half_dt * vdot(vadd(w_a, w_b), n);
-        V3 fs_old = V3{HISTORY(0), HISTORY(1), HISTORY(2)};
-        V3 mr_old = V3{HISTORY(3), HISTORY(4), HISTORY(5)};
+        V3 fs_old = V3{h03.c0, h03.c1, h03.c2};
+        V3 mr_old = V3{h03.c3, h47.c0, h47.c1};
         m4 carried = vdot(n_old, n_old) > zero;
         fs_old = vsel(carried, rotate(fs_old, n_old, n, spin_dt), fs_old);
         mr_old = vsel(carried, rotate(mr_old, n_old, n, spin_dt), mr_old);
@@ -169,7 +190,7 @@ _SNIPPET = r"""
         }
         if (twisting_stiffness > 0.0) {
             v4 ktw = twisting_stiffness * ra * rb * ks;
-            mt = HISTORY(6) - ktw * twist_angle;
+            mt = h47.c2 - ktw * twist_angle;
         }
         V3 f_b = vadd(vscale(n, fn), fs);
         V3 m_total = vadd(moment, vscale(n, mt));
@@ -182,20 +203,44 @@ _SNIPPET = r"""
         f_b = vsel(used, f_b, nothing);
         t_a = vsel(used, t_a, nothing);
         t_b = vsel(used, t_b, nothing);
+        Q b03 = transpose(fs.x, fs.y, fs.z, moment.x);
+        Q b47 = transpose(moment.y, moment.z, mt, n.x);
+        v4 b89a = __builtin_shufflevector(n.y, n.z, 0, 4, 1, 5);
+        v4 b89b = __builtin_shufflevector(n.y, n.z, 2, 6, 3, 7);
+        Q fa = transpose(f_a.x, f_a.y, f_a.z, zero), ta = transpose(t_a.x, t_a.y, t_a.z, zero);
+        Q fb = transpose(f_b.x, f_b.y, f_b.z, zero), tb = transpose(t_b.x, t_b.y, t_b.z, zero);
+        const v4* block03 = &b03.c0;
+        const v4* block47 = &b47.c0;
+        const v4* lane_fa = &fa.c0;
+        const v4* lane_ta = &ta.c0;
+        const v4* lane_fb = &fb.c0;
+        const v4* lane_tb = &tb.c0;
 #pragma clang loop unroll(full)
         for (int l = 0; l < 4; ++l) {
             double* hk = H + 10 * listed[L[l]];
-            hk[0] = fs.x[l]; hk[1] = fs.y[l]; hk[2] = fs.z[l];
-            hk[3] = moment.x[l]; hk[4] = moment.y[l]; hk[5] = moment.z[l];
-            hk[6] = mt[l]; hk[7] = n.x[l]; hk[8] = n.y[l]; hk[9] = n.z[l];
-            int a = A[l], b = B[l];
-            F[3 * a] += f_a.x[l]; F[3 * a + 1] += f_a.y[l]; F[3 * a + 2] += f_a.z[l];
-            T[3 * a] += t_a.x[l]; T[3 * a + 1] += t_a.y[l]; T[3 * a + 2] += t_a.z[l];
-            F[3 * b] += f_b.x[l]; F[3 * b + 1] += f_b.y[l]; F[3 * b + 2] += f_b.z[l];
-            T[3 * b] += t_b.x[l]; T[3 * b + 1] += t_b.y[l]; T[3 * b + 2] += t_b.z[l];
+            *(v4u*)hk = block03[l];
+            *(v4u*)(hk + 4) = block47[l];
+            v4 b89 = l < 2 ? b89a : b89b;
+            *(v2u*)(hk + 8) = l % 2 == 0 ? __builtin_shufflevector(b89, b89, 0, 1)
+                                         : __builtin_shufflevector(b89, b89, 2, 3);
+            // the same per-component adds as three scalar ones
+            double* f = F + 3 * A[l];
+            double* t = T + 3 * A[l];
+            v2u fxy = *(v2u*)f, txy = *(v2u*)t;
+            *(v2u*)f = fxy + __builtin_shufflevector(lane_fa[l], lane_fa[l], 0, 1);
+            f[2] += lane_fa[l][2];
+            *(v2u*)t = txy + __builtin_shufflevector(lane_ta[l], lane_ta[l], 0, 1);
+            t[2] += lane_ta[l][2];
+            f = F + 3 * B[l];
+            t = T + 3 * B[l];
+            fxy = *(v2u*)f;
+            txy = *(v2u*)t;
+            *(v2u*)f = fxy + __builtin_shufflevector(lane_fb[l], lane_fb[l], 0, 1);
+            f[2] += lane_fb[l][2];
+            *(v2u*)t = txy + __builtin_shufflevector(lane_tb[l], lane_tb[l], 0, 1);
+            t[2] += lane_tb[l][2];
         }
     }
-#undef GATHER3
 #undef HISTORY
 #undef LANE_MASK
 #endif
