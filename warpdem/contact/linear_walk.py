@@ -6,7 +6,8 @@ warpdem/contact/springs.py. Warp's CPU code generation never packs one thread's 
 pairs, and SIMD through ``wp.vec4d`` lanes was 2.4-2.6 times slower than scalar code
 (docs/performance.md), so this walk is written once more in C++ with the compiler's vector
 types (``vector_size(32)``: four float64 lanes, AVX2 on x86-64, any other target split by the
-compiler). It gives the same bits as the Warp scatter kernel of the same law:
+compiler; the shared lane operations are in warpdem/simd.py). It gives the same bits as the
+Warp scatter kernel of the same law:
 
 - every value is computed with the same IEEE operations in the same order as ``pair`` of
   warpdem/contact/springs.py (a lane does what a scalar would); Warp's CPU compiler does not
@@ -29,29 +30,12 @@ import warp as wp
 
 from warpdem.contact.kernels import ENTRIES_PER_THREAD
 from warpdem.contact.springs import SpringHistory
+from warpdem.simd import native_snippet
 from warpdem.types import Real, Vec3
 
-_SNIPPET = r"""
-#if defined(__CUDA_ARCH__)
-    // CPU only: record_force_launches (warpdem/contact/kernels.py) never launches it elsewhere
-#else
-    typedef double v4 __attribute__((vector_size(32)));
-    typedef long long m4 __attribute__((vector_size(32)));
-    struct V3 { v4 x, y, z; };
-    auto vadd = [](V3 a, V3 b) { return V3{a.x + b.x, a.y + b.y, a.z + b.z}; };
-    auto vsub = [](V3 a, V3 b) { return V3{a.x - b.x, a.y - b.y, a.z - b.z}; };
-    auto vscale = [](V3 a, v4 s) { return V3{a.x * s, a.y * s, a.z * s}; };
-    // wp.dot, wp.cross and wp.length in the association of Warp's vec.h
-    auto vdot = [](V3 a, V3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; };
-    auto vcross = [](V3 a, V3 b) {
-        return V3{a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; };
-    auto vlength = [](V3 a) {
-        v4 s = a.x * a.x; s += a.y * a.y; s += a.z * a.z;
-        return __builtin_elementwise_sqrt(s); };
-    auto vsel = [](m4 m, V3 a, V3 b) { return V3{m ? a.x : b.x, m ? a.y : b.y, m ? a.z : b.z}; };
-    // unaligned loads and stores of 4 and 2 doubles, and the 4 x 4 transpose
-    typedef double v4u __attribute__((vector_size(32), aligned(8)));
-    typedef double v2u __attribute__((vector_size(16), aligned(8)));
+_SNIPPET = native_snippet(r"""
+    const v4 negative_zero = {-0.0, -0.0, -0.0, -0.0};
+    const v4 half = {0.5, 0.5, 0.5, 0.5};
     struct Q { v4 c0, c1, c2, c3; };
     auto transpose = [](v4 r0, v4 r1, v4 r2, v4 r3) {
         v4 t0 = __builtin_shufflevector(r0, r1, 0, 4, 2, 6);
@@ -60,16 +44,6 @@ _SNIPPET = r"""
         v4 t3 = __builtin_shufflevector(r2, r3, 1, 5, 3, 7);
         return Q{__builtin_shufflevector(t0, t2, 0, 1, 4, 5), __builtin_shufflevector(t1, t3, 0, 1, 4, 5),
                  __builtin_shufflevector(t0, t2, 2, 3, 6, 7), __builtin_shufflevector(t1, t3, 2, 3, 6, 7)}; };
-    // the vectors P[3 i], i in I, in lanes: (x, y) pairs, then z
-    auto gather = [](const double* P, const int* I) {
-        v4 a = __builtin_shufflevector(*(const v2u*)(P + 3 * I[0]), *(const v2u*)(P + 3 * I[1]), 0, 1, 2, 3);
-        v4 b = __builtin_shufflevector(*(const v2u*)(P + 3 * I[2]), *(const v2u*)(P + 3 * I[3]), 0, 1, 2, 3);
-        return V3{__builtin_shufflevector(a, b, 0, 2, 4, 6), __builtin_shufflevector(a, b, 1, 3, 5, 7),
-                  v4{P[3 * I[0] + 2], P[3 * I[1] + 2], P[3 * I[2] + 2], P[3 * I[3] + 2]}}; };
-    const v4 zero = {0.0, 0.0, 0.0, 0.0};
-    const v4 negative_zero = {-0.0, -0.0, -0.0, -0.0};
-    const v4 one = {1.0, 1.0, 1.0, 1.0};
-    const v4 half = {0.5, 0.5, 0.5, 0.5};
     // warpdem/contact/laws.py capped and rotate_history
     auto capped = [&](V3 v, v4 limit) {
         v4 magnitude = vlength(v);
@@ -131,7 +105,7 @@ _SNIPPET = r"""
     // pass 2: the law on the touching entries, four at a time; adds in list order
     const double two_young = 2.0 * young;
     const double half_dt = 0.5 * dt;
-    const v4 dt4 = {dt, dt, dt, dt};
+    const v4 dt4 = splat(dt);
     for (int g = 0; g < count; g += 4) {
         int L[4], A[4], B[4];
         const double* h[4];
@@ -243,8 +217,7 @@ _SNIPPET = r"""
     }
 #undef HISTORY
 #undef LANE_MASK
-#endif
-""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4))
+""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4)))
 
 
 @wp.func_native(_SNIPPET)
