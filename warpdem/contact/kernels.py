@@ -19,7 +19,9 @@ the decomposition. Two ways give exactly that sum:
   order. (wp.atomic_add is a plain add on the CPU; on a GPU it keeps the launch correct but
   the order, and so the last bits, would then depend on thread timing.) The steps of a
   periodic cell that take its stiffness sums, summed per row before rounding, walk the rows
-  instead (``scatter_rows``, the same adds).
+  instead (``scatter_rows``, the same adds). A law with a ``native_scatter`` (the linear law,
+  warpdem/contact/linear_walk.py) runs that walk in the scatter's place for walled samples on
+  the CPU (``scatter_native``): the same values and adds, four touching entries at a time.
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
