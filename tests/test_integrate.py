@@ -15,9 +15,10 @@ DT = 5e-8
 
 @pytest.mark.parametrize("count", [1, 7, SPHERES_PER_THREAD, 2 * SPHERES_PER_THREAD + 5])
 def test_native_leapfrog_gives_the_warp_bits(count):
-    """Random spheres, forces and spins, with damping, some exact zeros and some velocities at
-    which the damping's sign is that of 0 (which is 0, warpdem/contact/laws.py): positions, velocities, spins, the largest squared displacement bit for bit over
-    10 steps, the part-filled last group of four included; a NaN sets the non-finite flag."""
+    """Random spheres, forces and spins, with damping, some exact zeros, and velocities at
+    which the damping's sign is that of 0 (which is 0, warpdem/contact/laws.py): positions,
+    velocities, spins and the largest squared displacement bit for bit over 10 steps, the
+    part-filled last group of four included; a NaN sets the non-finite flag."""
     rng = np.random.default_rng(count)
     vec = lambda scale: rng.normal(0.0, scale, (count, 3))  # noqa: E731
     host = {"force": vec(1e-2), "torque": vec(1e-6), "velocity": vec(1e-2),

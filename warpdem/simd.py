@@ -30,10 +30,14 @@ _PRELUDE = r"""
     auto vsel = [](m4 m, V3 a, V3 b) { return V3{m ? a.x : b.x, m ? a.y : b.y, m ? a.z : b.z}; };
     // the 3-vectors P[3 i .. 3 i + 2], i in I[0..3], in lanes ((x, y) pairs, then z); and back,
     // lane after lane (a lane that repeats an index stores the same values again)
-    auto gather = [](const double* P, const int* I) {
-        v4 a = __builtin_shufflevector(*(const v2u*)(P + 3 * I[0]), *(const v2u*)(P + 3 * I[1]), 0, 1, 2, 3);
-        v4 b = __builtin_shufflevector(*(const v2u*)(P + 3 * I[2]), *(const v2u*)(P + 3 * I[3]), 0, 1, 2, 3);
-        return V3{__builtin_shufflevector(a, b, 0, 2, 4, 6), __builtin_shufflevector(a, b, 1, 3, 5, 7),
+    // two doubles at p, then two at q, in one register
+    auto pairs = [](const double* p, const double* q) {
+        return (v4)__builtin_shufflevector(*(const v2u*)p, *(const v2u*)q, 0, 1, 2, 3); };
+    auto gather = [&](const double* P, const int* I) {
+        v4 a = pairs(P + 3 * I[0], P + 3 * I[1]);
+        v4 b = pairs(P + 3 * I[2], P + 3 * I[3]);
+        return V3{__builtin_shufflevector(a, b, 0, 2, 4, 6),
+                  __builtin_shufflevector(a, b, 1, 3, 5, 7),
                   v4{P[3 * I[0] + 2], P[3 * I[1] + 2], P[3 * I[2] + 2], P[3 * I[3] + 2]}}; };
     auto scatter = [](double* P, const int* I, V3 v) {
         v4 a = __builtin_shufflevector(v.x, v.y, 0, 4, 1, 5);

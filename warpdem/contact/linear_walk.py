@@ -42,8 +42,10 @@ _SNIPPET = native_snippet(r"""
         v4 t1 = __builtin_shufflevector(r0, r1, 1, 5, 3, 7);
         v4 t2 = __builtin_shufflevector(r2, r3, 0, 4, 2, 6);
         v4 t3 = __builtin_shufflevector(r2, r3, 1, 5, 3, 7);
-        return Q{__builtin_shufflevector(t0, t2, 0, 1, 4, 5), __builtin_shufflevector(t1, t3, 0, 1, 4, 5),
-                 __builtin_shufflevector(t0, t2, 2, 3, 6, 7), __builtin_shufflevector(t1, t3, 2, 3, 6, 7)}; };
+        return Q{__builtin_shufflevector(t0, t2, 0, 1, 4, 5),
+                 __builtin_shufflevector(t1, t3, 0, 1, 4, 5),
+                 __builtin_shufflevector(t0, t2, 2, 3, 6, 7),
+                 __builtin_shufflevector(t1, t3, 2, 3, 6, 7)}; };
     // warpdem/contact/laws.py capped and rotate_history
     auto capped = [&](V3 v, v4 limit) {
         v4 magnitude = vlength(v);
@@ -64,8 +66,10 @@ _SNIPPET = native_snippet(r"""
     double* F = (double*)force.data;
     double* T = (double*)torque.data;
 #define HISTORY(j) v4{h[0][j], h[1][j], h[2][j], h[3][j]}
-#define LANE_MASK(first, end) m4{(first) + 0 < (end) ? -1LL : 0LL, (first) + 1 < (end) ? -1LL : 0LL, \
-                               (first) + 2 < (end) ? -1LL : 0LL, (first) + 3 < (end) ? -1LL : 0LL}
+#define LANE_MASK(first, end) m4{(first) + 0 < (end) ? -1LL : 0LL, \
+                               (first) + 1 < (end) ? -1LL : 0LL, \
+                               (first) + 2 < (end) ? -1LL : 0LL, \
+                               (first) + 3 < (end) ? -1LL : 0LL}
 
     // pass 1: which entries touch (listed in order), and the history of those that opened
     int listed[LIST_SIZE], list_a[LIST_SIZE], list_b[LIST_SIZE];
@@ -124,11 +128,11 @@ _SNIPPET = native_snippet(r"""
         v4 rb = {R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
         v4 overlap = (ra + rb) - distance;
         // the four history blocks, transposed into lanes
-        Q h03 = transpose(*(const v4u*)h[0], *(const v4u*)h[1], *(const v4u*)h[2], *(const v4u*)h[3]);
-        Q h47 = transpose(*(const v4u*)(h[0] + 4), *(const v4u*)(h[1] + 4), *(const v4u*)(h[2] + 4),
-                          *(const v4u*)(h[3] + 4));
-        v4 h89a = __builtin_shufflevector(*(const v2u*)(h[0] + 8), *(const v2u*)(h[1] + 8), 0, 1, 2, 3);
-        v4 h89b = __builtin_shufflevector(*(const v2u*)(h[2] + 8), *(const v2u*)(h[3] + 8), 0, 1, 2, 3);
+        auto load4 = [](const double* p) { return (v4)*(const v4u*)p; };
+        Q h03 = transpose(load4(h[0]), load4(h[1]), load4(h[2]), load4(h[3]));
+        Q h47 = transpose(load4(h[0] + 4), load4(h[1] + 4), load4(h[2] + 4), load4(h[3] + 4));
+        v4 h89a = pairs(h[0] + 8, h[1] + 8);
+        v4 h89b = pairs(h[2] + 8, h[3] + 8);
         V3 n_old = V3{h47.c3, __builtin_shufflevector(h89a, h89b, 0, 2, 4, 6),
                       __builtin_shufflevector(h89a, h89b, 1, 3, 5, 7)};
         V3 n = vscale(d, one / distance);
