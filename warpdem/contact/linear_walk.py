@@ -34,8 +34,8 @@ from warpdem.simd import native_snippet
 from warpdem.types import Real, Vec3
 
 _SNIPPET = native_snippet(r"""
-    const v4 negative_zero = {-0.0, -0.0, -0.0, -0.0};
-    const v4 half = {0.5, 0.5, 0.5, 0.5};
+    const v4 negative_zero = splat(-0.0);
+    const v4 half = splat(0.5);
     struct Q { v4 c0, c1, c2, c3; };
     auto transpose = [](v4 r0, v4 r1, v4 r2, v4 r3) {
         v4 t0 = __builtin_shufflevector(r0, r1, 0, 4, 2, 6);
@@ -62,6 +62,8 @@ _SNIPPET = native_snippet(r"""
     const double* V = (const double*)velocity.data;
     const double* W = (const double*)angular_velocity.data;
     const double* R = (const double*)radius.data;
+    // history blocks of 10 doubles (springs.py SpringHistory): shear force 0-2, rolling
+    // moment 3-5, twisting moment 6, last normal 7-9
     double* H = (double*)history.data;
     double* F = (double*)force.data;
     double* T = (double*)torque.data;
