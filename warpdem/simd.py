@@ -5,6 +5,8 @@ does (Warp's CPU compiler contracts nothing into FMA: docs/design.md).
 
 ``native_snippet(body)`` wraps a snippet's body: the prelude below, and nothing at all when
 the module is compiled for CUDA (the launchers run these kernels on the CPU only).
+``require_contiguous`` is the launchers' check of the arrays a snippet indexes as plain
+pointers.
 """
 
 _PRELUDE = r"""
@@ -52,3 +54,10 @@ _PRELUDE = r"""
 def native_snippet(body: str) -> str:
     """A ``wp.func_native`` snippet: the prelude and ``body`` on the CPU, empty for CUDA."""
     return "#if !defined(__CUDA_ARCH__)\n" + _PRELUDE + body + "#endif\n"
+
+
+def require_contiguous(arrays, what: str) -> None:
+    """RuntimeError unless every array is contiguous (a snippet reads ``array.data`` as a
+    plain pointer; ``what`` names the snippet)."""
+    if not all(a.is_contiguous for a in arrays):
+        raise RuntimeError(f"{what} needs contiguous arrays")

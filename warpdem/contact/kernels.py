@@ -47,6 +47,7 @@ from warpdem.cell import (SAME_IMAGE, Cell, add_moment, add_row_stiffness, image
                           pair_axis_stiffness)
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
+from warpdem.simd import require_contiguous
 from warpdem.types import Real, Vec3
 
 
@@ -502,8 +503,7 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
     walk = kernels.scatter
     if kernels.scatter_native is not None and wp.get_device(p.device).is_cpu:
         walk = kernels.scatter_native
-        if not all(a.is_contiguous for a in [nl.entry_row, nl.partner_row, *state, *sums]):
-            raise RuntimeError("the native scatter walk needs contiguous arrays")
+        require_contiguous([nl.entry_row, nl.partner_row, *state, *sums], "the native walk")
     launches = [wp.launch(walk, dim=-(-entries // ENTRIES_PER_THREAD),
                           inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
                                   entries, p.owned_count, params, cell],

@@ -114,7 +114,7 @@ _SNIPPET = native_snippet(r"""
     const v4 dt4 = splat(dt);
     for (int g = 0; g < count; g += 4) {
         int L[4], A[4], B[4];
-        const double* h[4];
+        double* h[4];
         for (int l = 0; l < 4; ++l) {
             L[l] = g + l < count ? g + l : count - 1;
             A[l] = list_a[L[l]];
@@ -197,7 +197,7 @@ _SNIPPET = native_snippet(r"""
         const v4* lane_tb = &tb.c0;
 #pragma clang loop unroll(full)
         for (int l = 0; l < 4; ++l) {
-            double* hk = H + 10 * listed[L[l]];
+            double* hk = h[l];
             *(v4u*)hk = block03[l];
             *(v4u*)(hk + 4) = block47[l];
             v4 b89 = l < 2 ? b89a : b89b;

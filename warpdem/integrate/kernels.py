@@ -9,6 +9,7 @@ import warp as wp
 from warpdem.cell import Cell, add_sphere_stress
 from warpdem.contact.laws import true_sign
 from warpdem.integrate.native import SPHERES_PER_THREAD, integrate_leapfrog_native
+from warpdem.simd import require_contiguous
 from warpdem.types import Real, Vec3
 
 
@@ -100,10 +101,8 @@ def record_integrate(p, damping: float, dt: float, status: wp.array, cell: Cell,
     spheres' stress sums in a periodic ``cell``. Walled samples on the CPU run the native
     twin of the kernel (warpdem/integrate/native.py, the same bits)."""
     if not cell.periodic and wp.get_device(p.device).is_cpu:
-        arrays = [p.force, p.torque, p.mass, p.inertia, p.position_ref, p.position, p.velocity,
-                  p.angular_velocity, status]
-        if not all(a.is_contiguous for a in arrays):
-            raise RuntimeError("the native leapfrog needs contiguous arrays")
+        require_contiguous([p.force, p.torque, p.mass, p.inertia, p.position_ref, p.position,
+                            p.velocity, p.angular_velocity, status], "the native leapfrog")
         return wp.launch(integrate_leapfrog_native,
                          dim=max(1, -(-p.owned_count // SPHERES_PER_THREAD)),
                          inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref,
