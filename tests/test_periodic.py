@@ -1,5 +1,6 @@
 """The periodic cell (warpdem/cell.py, docs/periodic.md) against closed forms."""
 
+import dataclasses
 import subprocess
 import sys
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from helpers import scene
-from warpdem.cell import restored_sums
+from warpdem.cell import SAME_IMAGE, restored_sums
 from warpdem.diagnostics import touching_pairs
 from warpdem.walls.servo import AxisControl
 
@@ -199,6 +200,48 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     assert np.abs(kinetic).max() > 0.0
     total = expected + kinetic / float(np.prod(sim.walls.lengths))
     assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)
+
+
+def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
+    """The linear law's native walk (warpdem/contact/linear_walk.py) and the Warp scatter
+    kernel, each stepping the same jittered lattice packed through every face, some spheres
+    stored a cell length away, while the cell shortens at a set rate (the affine velocity
+    D d) and sums its off-diagonal stress: positions, velocities, spins, every pair's history
+    and the cell's fixed-point sums (the face moments f_b (x) (k_b - k_a) L among them) bit
+    for bit at every 10th step. The steps that take the stiffness run the rows' Warp kernel
+    in both."""
+    positions, radii = jittered_lattice(5)
+    rng = np.random.default_rng(50)
+    moved = rng.random(len(positions)) < 0.2
+    positions[moved] += L * rng.choice([-1.0, 1.0], size=(moved.sum(), 3))
+    velocities = rng.uniform(-0.05, 0.05, positions.shape)
+    spins = rng.uniform(-50.0, 50.0, positions.shape)
+    sims = [scene(positions, radii, **CELL, velocities=velocities, angular_velocities=spins,
+                  friction_angle_deg=30.0, stiffness_ratio=0.5, rolling_stiffness=0.3,
+                  rolling_plastic_coefficient=0.05, twisting_stiffness=0.2)
+            for _ in range(2)]
+    native, warp = sims
+    warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)
+    for sim in sims:
+        sim.cell_shear_stress = True
+        sim.walls.set_strain_rate(2, 20.0)  # compression positive: the cell shortens
+    face_pairs = 0
+    for block in range(20):
+        for sim in sims:
+            sim.step(10)
+        assert native._record()["forces"][0].kernel is native.kernels.scatter_native
+        assert warp._record()["forces"][0].kernel is warp.kernels.scatter
+        for name in ("position", "velocity", "angular_velocity"):
+            a, b = (sim.owned(name) for sim in sims)
+            assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
+        used = native.neighbor.current.used
+        a, b = (sim.neighbor.current.history.numpy()[:used] for sim in sims)
+        assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, "history")
+        assert np.array_equal(native._cell_sums, warp._cell_sums), (block, "cell sums")
+        touching = np.abs(a[:, 7]) > 0
+        face_pairs += np.count_nonzero(
+            touching & (native.neighbor.entry_image.numpy()[:used] != int(SAME_IMAGE)))
+    assert native.cell_rate[2] < 0.0 and face_pairs > 1000
 
 
 def test_steps_take_the_stiffness_every_fifth_step_and_the_shear_stress_where_asked():

@@ -20,8 +20,9 @@ the decomposition. Two ways give exactly that sum:
   the order, and so the last bits, would then depend on thread timing.) The steps of a
   periodic cell that take its stiffness sums, summed per row before rounding, walk the rows
   instead (``scatter_rows``, the same adds). A law with a ``native_scatter`` (the linear law,
-  warpdem/contact/linear_walk.py) runs that walk in the scatter's place for walled samples on
-  the CPU (``scatter_native``): the same values and adds, four touching entries at a time.
+  warpdem/contact/linear_walk.py) runs that walk in the scatter's place on the CPU
+  (``scatter_native``, with walls and in a cell): the same values, adds and sums, four
+  touching entries at a time.
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
@@ -64,7 +65,7 @@ class LawKernels:
     """A cell's kernels that also take the stiffness sums (the scatter then walks rows)."""
     scatter: wp.Kernel
     scatter_native: wp.Kernel | None
-    """The law's ``native_scatter`` in ``scatter``'s place (the same bits; CPU, walls only)."""
+    """The law's ``native_scatter`` in ``scatter``'s place (the same bits; CPU)."""
     scatter_walls: wp.Kernel
     scatter_rows: wp.Kernel
     pair_forces: wp.Kernel
@@ -256,7 +257,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                          force, torque, cell_sum)
 
     scatter_native = None
-    if law.native_scatter is not None and not periodic:
+    if law.native_scatter is not None:
         native_scatter = law.native_scatter
 
         @wp.kernel(enable_backward=False, module="unique")
@@ -270,8 +271,9 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
             """``scatter`` with the law's native walk (the same launch arguments and bits)."""
             k0 = wp.tid() * ENTRIES_PER_THREAD
             native_scatter(k0, wp.min(k0 + ENTRIES_PER_THREAD, entry_count), entry_row,
-                           partner_row, position, velocity, angular_velocity, radius, params,
-                           history, force, torque)
+                           partner_row, entry_image, owned_count, position, velocity,
+                           angular_velocity, radius, params, cell, history, force, torque,
+                           cell_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
@@ -503,7 +505,8 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
     walk = kernels.scatter
     if kernels.scatter_native is not None and wp.get_device(p.device).is_cpu:
         walk = kernels.scatter_native
-        require_contiguous([nl.entry_row, nl.partner_row, *state, *sums], "the native walk")
+        require_contiguous([nl.entry_row, nl.partner_row, nl.entry_image, cell.motion, *state,
+                            *sums], "the native walk")
     launches = [wp.launch(walk, dim=-(-entries // ENTRIES_PER_THREAD),
                           inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
                                   entries, p.owned_count, params, cell],

@@ -19,21 +19,30 @@ Warp scatter kernel of the same law:
   (warpdem/contact/kernels.py). A last group's unused lanes repeat its last entry: they
   store that entry's history again and add -0.0, which leaves every value as it was;
 - the open test is the exact one (the rounded overlap R_a + R_b - |d| > 0); the Warp law's
-  early squared-distance test only chooses the branch sooner and implies the same answer.
+  early squared-distance test only chooses the branch sooner and implies the same answer;
+- in a periodic cell (warpdem/cell.py) the walk does what the cell's Warp kernel does: a
+  pair through a face (image code not SAME_IMAGE) adds its offset (k_b - k_a) L to the branch
+  vector, b's velocity adds the affine D d, and an owned row's pair through a face adds the
+  symmetric part of f_b (x) (k_b - k_a) L to the stress sums in fixed point (integer adds, so
+  in any order). The walk is compiled once per boundary, so the walled one holds none of
+  this.
 
 ``tests/test_contact.py`` checks the bits against the Warp kernel, with and without rolling,
-twisting and the plastic rolling cap. Used for walled samples on the CPU; a periodic cell, a
-GPU and other laws run the Warp kernels.
+twisting and the plastic rolling cap, and ``tests/test_periodic.py`` in a deforming cell with
+its sums. Used on the CPU, with walls and in the cell's steps that do not take the stiffness
+sums (those walk the rows, warpdem/contact/kernels.py); a GPU and other laws run the Warp
+kernels.
 """
 
 import warp as wp
 
+from warpdem.cell import IMAGE_BIAS, SAME_IMAGE, Cell
 from warpdem.contact.kernels import ENTRIES_PER_THREAD
 from warpdem.contact.springs import SpringHistory
 from warpdem.simd import native_snippet
 from warpdem.types import Real, Vec3
 
-_SNIPPET = native_snippet(r"""
+_BODY = r"""
     const v4 negative_zero = splat(-0.0);
     const v4 half = splat(0.5);
     struct Q { v4 c0, c1, c2, c3; };
@@ -58,6 +67,14 @@ _SNIPPET = native_snippet(r"""
 
     const int* row = (const int*)entry_row.data;
     const int* partner = (const int*)partner_row.data;
+    // a periodic cell (warpdem/cell.py): each entry's packed image difference, the cell's
+    // lengths L (motion 0-2) and deformation rate D (motion 3-5), its stress sums
+    const int* image = (const int*)entry_image.data;
+    const double* motion = (const double*)cell_motion.data;
+    long long* stress = (long long*)cell_sum.data;
+    // cell.py image_shift: one axis of (k_b - k_a) L for a packed image difference
+    auto shift = [&](int code, int axis) {
+        return (double)(((code >> (10 * axis)) & 1023) - IMAGE_BIAS) * motion[axis]; };
     const double* X = (const double*)position.data;
     const double* V = (const double*)velocity.data;
     const double* W = (const double*)angular_velocity.data;
@@ -74,7 +91,7 @@ _SNIPPET = native_snippet(r"""
                                (first) + 3 < (end) ? -1LL : 0LL}
 
     // pass 1: which entries touch (listed in order), and the history of those that opened
-    int listed[LIST_SIZE], list_a[LIST_SIZE], list_b[LIST_SIZE];
+    int listed[LIST_SIZE], list_a[LIST_SIZE], list_b[LIST_SIZE], list_code[LIST_SIZE];
     double list_dx[LIST_SIZE], list_dy[LIST_SIZE], list_dz[LIST_SIZE], list_distance[LIST_SIZE];
     int count = 0;
     for (int k = k0; k < k1; k += 4) {
@@ -85,6 +102,22 @@ _SNIPPET = native_snippet(r"""
             B[l] = partner[K[l]];
         }
         V3 d = vsub(gather(X, B), gather(X, A));
+        int C[4] = {SAME_IMAGE, SAME_IMAGE, SAME_IMAGE, SAME_IMAGE};
+        if (periodic) {
+            // kernels.py to_image: the offset is added for a pair through a face only
+            for (int l = 0; l < 4; ++l) C[l] = image[K[l]];
+            m4 face = {C[0] != SAME_IMAGE ? -1LL : 0LL, C[1] != SAME_IMAGE ? -1LL : 0LL,
+                       C[2] != SAME_IMAGE ? -1LL : 0LL, C[3] != SAME_IMAGE ? -1LL : 0LL};
+            if ((face[0] | face[1] | face[2] | face[3]) != 0) {
+                V3 offset;
+                for (int l = 0; l < 4; ++l) {
+                    offset.x[l] = shift(C[l], 0);
+                    offset.y[l] = shift(C[l], 1);
+                    offset.z[l] = shift(C[l], 2);
+                }
+                d = vsel(face, vadd(d, offset), d);
+            }
+        }
         v4 reach = v4{R[A[0]], R[A[1]], R[A[2]], R[A[3]]} + v4{R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
         v4 distance = vlength(d);
         // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
@@ -102,6 +135,7 @@ _SNIPPET = native_snippet(r"""
 #pragma clang loop unroll(full)
         for (int l = 0; l < 4; ++l) {
             listed[count] = K[l]; list_a[count] = A[l]; list_b[count] = B[l];
+            list_code[count] = C[l];
             list_dx[count] = d.x[l]; list_dy[count] = d.y[l]; list_dz[count] = d.z[l];
             list_distance[count] = distance[l];
             count -= (int)touching[l];
@@ -143,6 +177,9 @@ _SNIPPET = native_snippet(r"""
         v4 fn = kn * overlap;
         v4 ks = stiffness_ratio * kn;
         V3 v_a = gather(V, A), v_b = gather(V, B);
+        if (periodic)  // kernels.py evaluate: b's velocity plus the cell's affine part D d
+            v_b = vadd(v_b, V3{splat(motion[3]) * d.x, splat(motion[4]) * d.y,
+                               splat(motion[5]) * d.z});
         V3 w_a = gather(W, A), w_b = gather(W, B);
         V3 branch_a = vscale(n, ra - half * overlap);
         V3 branch_b = vscale(n, -(rb - half * overlap));
@@ -178,6 +215,25 @@ _SNIPPET = native_snippet(r"""
         V3 t_a = vsub(vcross(branch_a, f_a), m_total);
         V3 t_b = vadd(vcross(branch_b, f_b), m_total);
         m4 used = LANE_MASK(g, count);
+        if (periodic) {
+            // kernels.py add_face_moment: an owned row's pair through a face adds the
+            // symmetric part of f_b (x) (k_b - k_a) L to the stress sums (cell.py add_moment,
+            // fixed point truncated toward zero as add_fixed; integer sums, so in any order)
+            for (int l = 0; l < 4 && g + l < count; ++l) {
+                int code = list_code[L[l]];
+                if (code == SAME_IMAGE || A[l] >= owned_count) continue;
+                double f0 = f_b.x[l], f1 = f_b.y[l], f2 = f_b.z[l];
+                double s0 = shift(code, 0), s1 = shift(code, 1), s2 = shift(code, 2);
+                stress[0] += (long long)(f0 * s0 * stress_units);
+                stress[1] += (long long)(f1 * s1 * stress_units);
+                stress[2] += (long long)(f2 * s2 * stress_units);
+                if (shear_wanted.data[0] == 1) {
+                    stress[3] += (long long)(0.5 * (f0 * s1 + f1 * s0) * stress_units);
+                    stress[4] += (long long)(0.5 * (f0 * s2 + f2 * s0) * stress_units);
+                    stress[5] += (long long)(0.5 * (f1 * s2 + f2 * s1) * stress_units);
+                }
+            }
+        }
         V3 nothing = V3{negative_zero, negative_zero, negative_zero};
         f_a = vsel(used, f_a, nothing);
         f_b = vsel(used, f_b, nothing);
@@ -223,21 +279,41 @@ _SNIPPET = native_snippet(r"""
     }
 #undef HISTORY
 #undef LANE_MASK
-""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4)))
+""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4)).replace(
+    "SAME_IMAGE", str(int(SAME_IMAGE))).replace("IMAGE_BIAS", str(int(IMAGE_BIAS)))
 
 
-@wp.func_native(_SNIPPET)
-def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
-                 partner_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
-                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                 radius: wp.array(dtype=Real), history: wp.array(dtype=SpringHistory),
-                 force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3), young: Real,
-                 stiffness_ratio: Real, tan_friction: Real, rolling_stiffness: Real,
-                 rolling_plastic: Real, twisting_stiffness: Real, dt: Real):
-    """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring law's
-    forces and torques added to both particles of each touching entry, in the stored order,
-    and each entry's history updated (see the module notes). Arrays contiguous."""
-    ...
+def _walk(periodic: bool):
+    """The walk compiled for one boundary (``periodic`` a constant: the walled walk holds
+    none of the cell's code; a runtime flag cost the walled walk 5 %, docs/performance.md)."""
+
+    def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
+                     partner_row: wp.array(dtype=wp.int32),
+                     entry_image: wp.array(dtype=wp.int32), owned_count: int,
+                     position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
+                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                     history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
+                     torque: wp.array(dtype=Vec3), young: Real, stiffness_ratio: Real,
+                     tan_friction: Real, rolling_stiffness: Real, rolling_plastic: Real,
+                     twisting_stiffness: Real, dt: Real, cell_motion: wp.array(dtype=Vec3),
+                     stress_units: Real, shear_wanted: wp.array(dtype=wp.int32),
+                     cell_sum: wp.array(dtype=wp.int64)):
+        """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring
+        law's forces and torques added to both particles of each touching entry, in the
+        stored order, and each entry's history updated; in a periodic cell with each entry's
+        image offset, the cell's affine velocity and the face moments of the owned rows'
+        pairs in the stress sums (see the module notes). Arrays contiguous."""
+        ...
+
+    # one Warp function per boundary, each with a name of its own
+    walk_entries.__name__ = walk_entries.__qualname__ = (
+        "walk_cell_entries" if periodic else "walk_walled_entries")
+    snippet = native_snippet(f"constexpr bool periodic = {str(periodic).lower()};\n" + _BODY)
+    return wp.func_native(snippet)(walk_entries)
+
+
+_WALK_WALLS = _walk(False)
+_WALK_CELL = _walk(True)
 
 
 def scatter_entries(params_type):
@@ -245,15 +321,24 @@ def scatter_entries(params_type):
 
     @wp.func
     def scatter(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
-                partner_row: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                partner_row: wp.array(dtype=wp.int32), entry_image: wp.array(dtype=wp.int32),
+                owned_count: int, position: wp.array(dtype=Vec3),
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                radius: wp.array(dtype=Real), params: params_type,
+                radius: wp.array(dtype=Real), params: params_type, cell: Cell,
                 history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3)):
-        springs = params.springs
-        walk_entries(k0, k1, entry_row, partner_row, position, velocity, angular_velocity,
-                     radius, history, force, torque, params.young, params.stiffness_ratio,
-                     springs.tan_friction, springs.rolling_stiffness, springs.rolling_plastic,
-                     springs.twisting_stiffness, springs.dt)
+                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
+        s = params.springs
+        if cell.periodic == 1:
+            _WALK_CELL(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
+                       velocity, angular_velocity, radius, history, force, torque,
+                       params.young, params.stiffness_ratio, s.tan_friction,
+                       s.rolling_stiffness, s.rolling_plastic, s.twisting_stiffness, s.dt,
+                       cell.motion, cell.stress_units, cell.shear_wanted, cell_sum)
+        else:
+            _WALK_WALLS(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
+                        velocity, angular_velocity, radius, history, force, torque,
+                        params.young, params.stiffness_ratio, s.tan_friction,
+                        s.rolling_stiffness, s.rolling_plastic, s.twisting_stiffness, s.dt,
+                        cell.motion, cell.stress_units, cell.shear_wanted, cell_sum)
 
     return scatter

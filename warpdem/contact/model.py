@@ -93,10 +93,11 @@ class ContactLaw:
     """mean_pair_stiffness(material, r_mean) -> (k_n [N/m], k_s / k_n [-]) of two spheres of
     the mean radius, for Chang's model and E / Y (None: not a linear spring law)."""
     native_scatter: object = None
-    """Optional: ``native_scatter(k0, k1, entry_row, partner_row, position, velocity,
-    angular_velocity, radius, params, history, force, torque)``, a Warp function giving the
-    same bits as the scatter kernel's walk over entries [k0, k1) with ``pair``, faster, used
-    for walled samples on the CPU (warpdem/contact/linear_walk.py; None: the Warp walk)."""
+    """Optional: ``native_scatter(k0, k1, entry_row, partner_row, entry_image, owned_count,
+    position, velocity, angular_velocity, radius, params, cell, history, force, torque,
+    cell_sum)``, a Warp function giving the same bits as the scatter kernel's walk over
+    entries [k0, k1) with ``pair`` (with walls and in a periodic cell), faster, used on the
+    CPU (warpdem/contact/linear_walk.py; None: the Warp walk)."""
 
     def __post_init__(self) -> None:
         if self.history_type._length_ != self.history_width:
