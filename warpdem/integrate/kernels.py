@@ -98,19 +98,16 @@ def record_integrate(p, damping: float, dt: float, status: wp.array, cell: Cell,
                      cell_sum: wp.array):
     """The recorded leapfrog launch over the owned rows of the particles ``p``; ``status``
     receives the largest squared displacement and the non-finite flag, ``cell_sum`` the
-    spheres' stress sums in a periodic ``cell``. Walled samples on the CPU run the native
-    twin of the kernel (warpdem/integrate/native.py, the same bits)."""
-    if not cell.periodic and wp.get_device(p.device).is_cpu:
-        require_contiguous([p.force, p.torque, p.mass, p.inertia, p.position_ref, p.position,
-                            p.velocity, p.angular_velocity, status], "the native leapfrog")
+    spheres' stress sums in a periodic ``cell``. The CPU runs the native twin of the kernel
+    (warpdem/integrate/native.py, the same bits)."""
+    common = [p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping), Real(dt),
+              cell]
+    outputs = [p.position, p.velocity, p.angular_velocity, status, cell_sum]
+    if wp.get_device(p.device).is_cpu:
+        require_contiguous([*common[:5], *outputs, cell.motion], "the native leapfrog")
         return wp.launch(integrate_leapfrog_native,
                          dim=max(1, -(-p.owned_count // SPHERES_PER_THREAD)),
-                         inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref,
-                                 Real(damping), Real(dt), p.owned_count],
-                         outputs=[p.position, p.velocity, p.angular_velocity, status],
-                         device=p.device, record_cmd=True)
-    return wp.launch(integrate_leapfrog, dim=p.owned_count,
-                     inputs=[p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping),
-                             Real(dt), cell],
-                     outputs=[p.position, p.velocity, p.angular_velocity, status, cell_sum],
+                         inputs=common + [p.owned_count], outputs=outputs, device=p.device,
+                         record_cmd=True)
+    return wp.launch(integrate_leapfrog, dim=p.owned_count, inputs=common, outputs=outputs,
                      device=p.device, record_cmd=True)

@@ -1,5 +1,5 @@
-"""The walled leapfrog on the CPU in native code (a Warp native snippet), four spheres at a time
-in SIMD lanes: the same bits as ``integrate_leapfrog`` of warpdem/integrate/kernels.py.
+"""The leapfrog on the CPU in native code (a Warp native snippet), four spheres at a time in
+SIMD lanes: the same bits as ``integrate_leapfrog`` of warpdem/integrate/kernels.py.
 
 Every value is computed with the same IEEE operations in the same order as the Warp kernel
 (each lane as the scalar code), and Warp's CPU compiler contracts nothing into FMA, here or
@@ -7,12 +7,16 @@ there (docs/design.md). The six divisions per sphere (force by mass, torque by i
 a scalar loop issues one by one, and the damping's signs, chosen by selects, are where the
 lanes pay. The largest squared displacement is a maximum (order-free: the values are >= +0)
 and the non-finite flag an or. A last group's unused lanes repeat its last sphere and store
-the same values again. ``tests/test_integrate.py`` checks the bits against the Warp kernel.
-A periodic cell (its stress sums) and other devices run the Warp kernel.
+the same values again. In a periodic cell each sphere's F (x) (x - c) + m v (x) v goes into
+the stress sums as in warpdem/cell.py add_sphere_stress: each term in fixed point, truncated
+toward zero, per lane (the unused lanes masked), summed as integers (in any order).
+``tests/test_integrate.py`` checks the bits against the Warp kernel, with walls and in a cell.
+Other devices run the Warp kernel.
 """
 
 import warp as wp
 
+from warpdem.cell import Cell
 from warpdem.simd import native_snippet
 from warpdem.types import Real, Vec3
 
@@ -21,6 +25,7 @@ SPHERES_PER_THREAD = wp.constant(256)
 
 _SNIPPET = native_snippet(r"""
     const v4 minus_one = {-1.0, -1.0, -1.0, -1.0};
+    const v4 half = splat(0.5);
     const v4 dt4 = splat(dt);
     // warpdem/contact/laws.py true_sign: 1, -1, or 0 (also for NaN)
     auto true_sign = [&](v4 s) { return (s > zero) ? one : ((s < zero) ? minus_one : zero); };
@@ -38,20 +43,50 @@ _SNIPPET = native_snippet(r"""
     double* X = (double*)position.data;
     double* V = (double*)velocity.data;
     double* W = (double*)angular_velocity.data;
+    // a periodic cell: its lower corner c (motion 6-8) and stress sums (warpdem/cell.py)
+    const double* motion = (const double*)cell_motion.data;
+    const V3 corner = {splat(motion[6]), splat(motion[7]), splat(motion[8])};
+    const v4 units = splat(stress_units);
+    const bool shear = periodic && shear_wanted.data[0] == 1;
+    m4 stress[6] = {};
+    // cell.py add_fixed: value * units truncated toward zero, in the lanes used
+    auto add_fixed = [&](int index, v4 value, m4 used) {
+        stress[index] += __builtin_convertvector(value * units, m4) & used; };
     v4 largest = zero;
     m4 finite = ~(m4)zero;
     for (int i = i0; i < i1; i += 4) {
         int I[4];
         for (int l = 0; l < 4; ++l) I[l] = i + l < i1 ? i + l : i1 - 1;
         V3 v = gather(V, I), w = gather(W, I);
-        V3 a = damp(per(gather(F, I), v4{M[I[0]], M[I[1]], M[I[2]], M[I[3]]}), v);
+        V3 f = gather(F, I);
+        v4 m = {M[I[0]], M[I[1]], M[I[2]], M[I[3]]};
+        V3 a = damp(per(f, m), v);
         V3 alpha = damp(per(gather(T, I), v4{J[I[0]], J[I[1]], J[I[2]], J[I[3]]}), w);
         v = vadd(v, vscale(a, dt4));
         w = vadd(w, vscale(alpha, dt4));
-        V3 x = vadd(gather(X, I), vscale(v, dt4));
+        V3 x_old = gather(X, I);
+        V3 x = vadd(x_old, vscale(v, dt4));
         scatter(V, I, v);
         scatter(W, I, w);
         scatter(X, I, x);
+        if (periodic) {
+            // cell.py add_sphere_stress: F (x) (x_old - c) + m v (x) v, symmetric parts
+            m4 used = {i + 0 < i1 ? -1LL : 0LL, i + 1 < i1 ? -1LL : 0LL,
+                       i + 2 < i1 ? -1LL : 0LL, i + 3 < i1 ? -1LL : 0LL};
+            V3 arm = vsub(x_old, corner);
+            V3 mv = vscale(v, m);
+            add_fixed(0, f.x * arm.x + mv.x * v.x, used);
+            add_fixed(1, f.y * arm.y + mv.y * v.y, used);
+            add_fixed(2, f.z * arm.z + mv.z * v.z, used);
+            if (shear) {
+                add_fixed(3, half * (f.x * arm.y + f.y * arm.x) + half * (mv.x * v.y + mv.y * v.x),
+                          used);
+                add_fixed(4, half * (f.x * arm.z + f.z * arm.x) + half * (mv.x * v.z + mv.z * v.x),
+                          used);
+                add_fixed(5, half * (f.y * arm.z + f.z * arm.y) + half * (mv.y * v.z + mv.z * v.y),
+                          used);
+            }
+        }
         V3 d = vsub(x, gather(X_ref, I));
         v4 dd = vdot(d, d);
         // wp.max of float64 (fmax: a NaN loses)
@@ -64,6 +99,11 @@ _SNIPPET = native_snippet(r"""
         top = (top >= largest[l]) ? top : ((largest[l] == largest[l]) ? largest[l] : top);
     status.data[0] = top;
     if (!(finite[0] & finite[1] & finite[2] & finite[3])) status.data[1] = 1.0;
+    if (periodic) {
+        long long* sums = (long long*)cell_sum.data;
+        for (int j = 0; j < 6; ++j)
+            sums[j] += stress[j][0] + stress[j][1] + stress[j][2] + stress[j][3];
+    }
 """)
 
 
@@ -71,10 +111,13 @@ _SNIPPET = native_snippet(r"""
 def advance_spheres(i0: int, i1: int, force: wp.array(dtype=Vec3),
                     torque: wp.array(dtype=Vec3), mass: wp.array(dtype=Real),
                     inertia: wp.array(dtype=Real), position_ref: wp.array(dtype=Vec3),
-                    damping: Real, dt: Real, position: wp.array(dtype=Vec3),
-                    velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                    status: wp.array(dtype=Real)):
-    """Spheres [i0, i1) one leapfrog step (see the module notes). Arrays contiguous."""
+                    damping: Real, dt: Real, periodic: int, cell_motion: wp.array(dtype=Vec3),
+                    stress_units: Real, shear_wanted: wp.array(dtype=wp.int32),
+                    position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
+                    angular_velocity: wp.array(dtype=Vec3), status: wp.array(dtype=Real),
+                    cell_sum: wp.array(dtype=wp.int64)):
+    """Spheres [i0, i1) one leapfrog step, in a periodic cell (``periodic`` 1) with their
+    part of the stress sums (see the module notes). Arrays contiguous."""
     ...
 
 
@@ -82,12 +125,13 @@ def advance_spheres(i0: int, i1: int, force: wp.array(dtype=Vec3),
 def integrate_leapfrog_native(force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3),
                               mass: wp.array(dtype=Real), inertia: wp.array(dtype=Real),
                               position_ref: wp.array(dtype=Vec3), damping: Real, dt: Real,
-                              count: int, position: wp.array(dtype=Vec3),
+                              cell: Cell, count: int, position: wp.array(dtype=Vec3),
                               velocity: wp.array(dtype=Vec3),
                               angular_velocity: wp.array(dtype=Vec3),
-                              status: wp.array(dtype=Real)):
-    """``integrate_leapfrog`` of warpdem/integrate/kernels.py for walls, SPHERES_PER_THREAD
-    owned rows per thread of ``count``, in native code (the same bits)."""
+                              status: wp.array(dtype=Real), cell_sum: wp.array(dtype=wp.int64)):
+    """``integrate_leapfrog`` of warpdem/integrate/kernels.py, SPHERES_PER_THREAD owned rows
+    per thread of ``count``, in native code (the same bits)."""
     i0 = wp.tid() * SPHERES_PER_THREAD
     advance_spheres(i0, wp.min(i0 + SPHERES_PER_THREAD, count), force, torque, mass, inertia,
-                    position_ref, damping, dt, position, velocity, angular_velocity, status)
+                    position_ref, damping, dt, cell.periodic, cell.motion, cell.stress_units,
+                    cell.shear_wanted, position, velocity, angular_velocity, status, cell_sum)
