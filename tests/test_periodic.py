@@ -208,8 +208,8 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
     stored a cell length away, while the cell shortens at a set rate (the affine velocity
     D d) and sums its off-diagonal stress: positions, velocities, spins, every pair's history
     and the cell's fixed-point sums (the face moments f_b (x) (k_b - k_a) L among them) bit
-    for bit at every 10th step. The steps that take the stiffness run the rows' Warp kernel
-    in both."""
+    for bit at every 10th step; on the steps that take the stiffness sums (a row's terms summed
+    before rounding) the native walk and its row pass against the rows' Warp kernel."""
     positions, radii = jittered_lattice(5)
     rng = np.random.default_rng(50)
     moved = rng.random(len(positions)) < 0.2
@@ -222,6 +222,7 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
             for _ in range(2)]
     native, warp = sims
     warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)
+    warp._stiffness_kernels = dataclasses.replace(warp._stiffness_kernels, scatter_native=None)
     for sim in sims:
         sim.cell_shear_stress = True
         sim.walls.set_strain_rate(2, 20.0)  # compression positive: the cell shortens
@@ -229,11 +230,15 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
     for block in range(20):
         for sim in sims:
             sim.step(10)
+        launches = [sim._record()["forces_stiffness"][0].kernel for sim in sims]
+        assert launches == [native._stiffness_kernels.scatter_native,
+                            warp._stiffness_kernels.scatter_rows]
         assert native._record()["forces"][0].kernel is native.kernels.scatter_native
         assert warp._record()["forces"][0].kernel is warp.kernels.scatter
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (sim.owned(name) for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
+        assert np.array_equal(native.cell_stiffness, warp.cell_stiffness), block
         used = native.neighbor.current.used
         a, b = (sim.neighbor.current.history.numpy()[:used] for sim in sims)
         assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, "history")

@@ -267,13 +267,19 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                            entry_image: wp.array(dtype=wp.int32), entry_count: int,
                            owned_count: int, params: Params, cell: Cell,
                            history: wp.array(dtype=History), force: wp.array(dtype=Vec3),
-                           torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
-            """``scatter`` with the law's native walk (the same launch arguments and bits)."""
+                           torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64),
+                           row_stiffness: wp.array(dtype=Vec3),
+                           row_touching: wp.array(dtype=wp.int32)):
+            """``scatter`` with the law's native walk (the same launch arguments and bits);
+            in a cell's kernels that take the stiffness, each owned row's terms and touching
+            pairs into ``row_stiffness`` and ``row_touching`` (``add_stiffness_rows`` then
+            rounds them: the sums of ``scatter_rows``)."""
             k0 = wp.tid() * ENTRIES_PER_THREAD
             native_scatter(k0, wp.min(k0 + ENTRIES_PER_THREAD, entry_count), entry_row,
                            partner_row, entry_image, owned_count, position, velocity,
                            angular_velocity, radius, params, cell, history, force, torque,
-                           cell_sum)
+                           cell_sum, wp.static(int(stiffness_sums)), row_stiffness,
+                           row_touching)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
@@ -472,6 +478,19 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                       wall_branch_forces)
 
 
+@wp.kernel(enable_backward=False)
+def add_stiffness_rows(cell: Cell, row_stiffness: wp.array(dtype=Vec3),
+                       row_touching: wp.array(dtype=wp.int32),
+                       cell_sum: wp.array(dtype=wp.int64)):
+    """After the native walk of a cell's step that takes the stiffness: each owned row's
+    summed terms and touching pairs into the cell sums 6-9 (``add_row_stiffness``, as
+    ``scatter_rows`` adds them), then cleared for the next such step."""
+    a = wp.tid()
+    add_row_stiffness(cell, row_stiffness[a], row_touching[a], cell_sum)
+    row_stiffness[a] = Vec3(Real(0.0), Real(0.0), Real(0.0))
+    row_touching[a] = 0
+
+
 def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell: Cell,
                           walls: list, wall_sum: wp.array, cell_sum: wp.array) -> list:
     """Recorded launches of one step's contact and wall forces over the particles ``p`` and
@@ -497,20 +516,33 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
         ]
     state = [p.position, p.velocity, p.angular_velocity, p.radius]
     sums = [history, p.force, p.torque, cell_sum]
-    if kernels.stiffness_sums:
+    native = kernels.scatter_native is not None and wp.get_device(p.device).is_cpu
+    if kernels.stiffness_sums and not native:
         return [wp.launch(kernels.scatter_rows, dim=nl.visit.shape[0],
                           inputs=[nl.visit, *state, *lists, p.owned_count, params, cell],
                           outputs=sums, device=p.device, record_cmd=True)]
     entries = nl.current.used
-    walk = kernels.scatter
-    if kernels.scatter_native is not None and wp.get_device(p.device).is_cpu:
-        walk = kernels.scatter_native
+
+    def launch_entries(walk, outputs):
+        return wp.launch(walk, dim=-(-entries // ENTRIES_PER_THREAD),
+                         inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image, entries,
+                                 p.owned_count, params, cell],
+                         outputs=outputs, device=p.device, record_cmd=True)
+
+    if native:
+        # the owned rows' stiffness terms and touching pairs of a cell's step that takes them
+        rows = max(1, p.owned_count) if kernels.stiffness_sums else 1
+        row_sums = [wp.zeros(rows, dtype=Vec3, device=p.device),
+                    wp.zeros(rows, dtype=wp.int32, device=p.device)]
         require_contiguous([nl.entry_row, nl.partner_row, nl.entry_image, cell.motion, *state,
-                            *sums], "the native walk")
-    launches = [wp.launch(walk, dim=-(-entries // ENTRIES_PER_THREAD),
-                          inputs=[nl.entry_row, *state, nl.partner_row, nl.entry_image,
-                                  entries, p.owned_count, params, cell],
-                          outputs=sums, device=p.device, record_cmd=True)]
+                            *sums, *row_sums], "the native walk")
+        launches = [launch_entries(kernels.scatter_native, sums + row_sums)]
+        if kernels.stiffness_sums:
+            launches.append(wp.launch(add_stiffness_rows, dim=p.owned_count, inputs=[cell],
+                                      outputs=[*row_sums, cell_sum], device=p.device,
+                                      record_cmd=True))
+    else:
+        launches = [launch_entries(kernels.scatter, sums)]
     if not cell.periodic:
         launches.append(wp.launch(kernels.scatter_walls, dim=p.owned_count,
                                   inputs=[p.position, p.radius, params, *walls],

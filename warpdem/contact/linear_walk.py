@@ -72,6 +72,9 @@ _BODY = r"""
     const int* image = (const int*)entry_image.data;
     const double* motion = (const double*)cell_motion.data;
     long long* stress = (long long*)cell_sum.data;
+    // the steps that take the cell's stiffness: each owned row's terms and touching pairs
+    double* row_terms = (double*)row_stiffness.data;
+    int* row_pairs = (int*)row_touching.data;
     // cell.py image_shift: one axis of (k_b - k_a) L for a packed image difference
     auto shift = [&](int code, int axis) {
         return (double)(((code >> (10 * axis)) & 1023) - IMAGE_BIAS) * motion[axis]; };
@@ -215,6 +218,21 @@ _BODY = r"""
         V3 t_a = vsub(vcross(branch_a, f_a), m_total);
         V3 t_b = vadd(vcross(branch_b, f_b), m_total);
         m4 used = LANE_MASK(g, count);
+        if (stiffness) {
+            // cell.py pair_axis_stiffness, k_n d_i^4 / |d|^2 with k_n = F_n / u, added in the
+            // row's order (its entries are walked in order: kernels.py scatter_rows' sum)
+            V3 d2 = {d.x * d.x, d.y * d.y, d.z * d.z};
+            v4 factor = fn / (overlap * vdot(d, d));
+            V3 term = {factor * (d2.x * d2.x), factor * (d2.y * d2.y), factor * (d2.z * d2.z)};
+            for (int l = 0; l < 4 && g + l < count; ++l) {
+                if (A[l] >= owned_count) continue;
+                double* row_term = row_terms + 3 * A[l];
+                row_term[0] += term.x[l];
+                row_term[1] += term.y[l];
+                row_term[2] += term.z[l];
+                row_pairs[A[l]] += 1;
+            }
+        }
         if (periodic) {
             // kernels.py add_face_moment: an owned row's pair through a face adds the
             // symmetric part of f_b (x) (k_b - k_a) L to the stress sums (cell.py add_moment,
@@ -283,37 +301,36 @@ _BODY = r"""
     "SAME_IMAGE", str(int(SAME_IMAGE))).replace("IMAGE_BIAS", str(int(IMAGE_BIAS)))
 
 
-def _walk(periodic: bool):
-    """The walk compiled for one boundary (``periodic`` a constant: the walled walk holds
-    none of the cell's code; a runtime flag cost the walled walk 5 %, docs/performance.md)."""
-
-    def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
-                     partner_row: wp.array(dtype=wp.int32),
-                     entry_image: wp.array(dtype=wp.int32), owned_count: int,
-                     position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
-                     angular_velocity: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                     history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
-                     torque: wp.array(dtype=Vec3), young: Real, stiffness_ratio: Real,
-                     tan_friction: Real, rolling_stiffness: Real, rolling_plastic: Real,
-                     twisting_stiffness: Real, dt: Real, cell_motion: wp.array(dtype=Vec3),
-                     stress_units: Real, shear_wanted: wp.array(dtype=wp.int32),
-                     cell_sum: wp.array(dtype=wp.int64)):
-        """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring
-        law's forces and torques added to both particles of each touching entry, in the
-        stored order, and each entry's history updated; in a periodic cell with each entry's
-        image offset, the cell's affine velocity and the face moments of the owned rows'
-        pairs in the stress sums (see the module notes). Arrays contiguous."""
-        ...
-
-    # one Warp function per boundary, each with a name of its own
-    walk_entries.__name__ = walk_entries.__qualname__ = (
-        "walk_cell_entries" if periodic else "walk_walled_entries")
-    snippet = native_snippet(f"constexpr bool periodic = {str(periodic).lower()};\n" + _BODY)
-    return wp.func_native(snippet)(walk_entries)
+_SNIPPET = native_snippet(
+    # the body inlined three times, each with its flags constant (so the walled walk holds
+    # none of the cell's code; the flags as runtime tests cost it 5 %, docs/performance.md)
+    "auto walk = [&](const bool periodic, const bool stiffness) __attribute__((always_inline)) {"
+    + _BODY + "};\n"
+    "if (variant == 0) walk(false, false);\n"
+    "else if (variant == 1) walk(true, false);\n"
+    "else walk(true, true);\n")
 
 
-_WALK_WALLS = _walk(False)
-_WALK_CELL = _walk(True)
+@wp.func_native(_SNIPPET)
+def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
+                 partner_row: wp.array(dtype=wp.int32), entry_image: wp.array(dtype=wp.int32),
+                 owned_count: int, position: wp.array(dtype=Vec3),
+                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                 radius: wp.array(dtype=Real), history: wp.array(dtype=SpringHistory),
+                 force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3), young: Real,
+                 stiffness_ratio: Real, tan_friction: Real, rolling_stiffness: Real,
+                 rolling_plastic: Real, twisting_stiffness: Real, dt: Real, variant: int,
+                 cell_motion: wp.array(dtype=Vec3), stress_units: Real,
+                 shear_wanted: wp.array(dtype=wp.int32), cell_sum: wp.array(dtype=wp.int64),
+                 row_stiffness: wp.array(dtype=Vec3), row_touching: wp.array(dtype=wp.int32)):
+    """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring law's
+    forces and torques added to both particles of each touching entry, in the stored order,
+    and each entry's history updated; ``variant`` 1 or 2, a periodic cell: each entry's image
+    offset, the cell's affine velocity and the face moments of the owned rows' pairs in the
+    stress sums; 2, a step that takes the cell's stiffness: each owned row's terms and
+    touching pairs added to ``row_stiffness`` and ``row_touching`` (see the module notes).
+    Arrays contiguous."""
+    ...
 
 
 def scatter_entries(params_type):
@@ -326,19 +343,20 @@ def scatter_entries(params_type):
                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
                 radius: wp.array(dtype=Real), params: params_type, cell: Cell,
                 history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64)):
+                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64),
+                take_stiffness: int, row_stiffness: wp.array(dtype=Vec3),
+                row_touching: wp.array(dtype=wp.int32)):
         s = params.springs
-        if cell.periodic == 1:
-            _WALK_CELL(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
-                       velocity, angular_velocity, radius, history, force, torque,
-                       params.young, params.stiffness_ratio, s.tan_friction,
-                       s.rolling_stiffness, s.rolling_plastic, s.twisting_stiffness, s.dt,
-                       cell.motion, cell.stress_units, cell.shear_wanted, cell_sum)
-        else:
-            _WALK_WALLS(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
-                        velocity, angular_velocity, radius, history, force, torque,
-                        params.young, params.stiffness_ratio, s.tan_friction,
-                        s.rolling_stiffness, s.rolling_plastic, s.twisting_stiffness, s.dt,
-                        cell.motion, cell.stress_units, cell.shear_wanted, cell_sum)
+        variant = int(0)
+        if take_stiffness == 1:
+            variant = 2
+        elif cell.periodic == 1:
+            variant = 1
+        walk_entries(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
+                     velocity, angular_velocity, radius, history, force, torque, params.young,
+                     params.stiffness_ratio, s.tan_friction, s.rolling_stiffness,
+                     s.rolling_plastic, s.twisting_stiffness, s.dt, variant, cell.motion,
+                     cell.stress_units, cell.shear_wanted, cell_sum, row_stiffness,
+                     row_touching)
 
     return scatter
