@@ -22,7 +22,8 @@ the decomposition. Two ways give exactly that sum:
   instead (``scatter_rows``, the same adds). A law with a ``native_scatter`` (the linear law,
   warpdem/contact/linear_walk.py) runs that walk in the scatter's place on the CPU
   (``scatter_native``, with walls and in a cell): the same values, adds and sums, four
-  touching entries at a time.
+  touching entries at a time; on the cell's stiffness steps it walks the entries too and
+  sums each row's terms in the row's order, which ``add_stiffness_rows`` then rounds.
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
@@ -62,7 +63,8 @@ class LawKernels:
     """The kernels of one law (see ``kernels_for``)."""
 
     stiffness_sums: bool
-    """A cell's kernels that also take the stiffness sums (the scatter then walks rows)."""
+    """A cell's kernels that also take the stiffness sums (the Warp scatter then walks rows;
+    the native walk sums per row as it walks the entries)."""
     scatter: wp.Kernel
     scatter_native: wp.Kernel | None
     """The law's ``native_scatter`` in ``scatter``'s place (the same bits; CPU)."""

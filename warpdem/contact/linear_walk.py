@@ -24,14 +24,17 @@ Warp scatter kernel of the same law:
   pair through a face (image code not SAME_IMAGE) adds its offset (k_b - k_a) L to the branch
   vector, b's velocity adds the affine D d, and an owned row's pair through a face adds the
   symmetric part of f_b (x) (k_b - k_a) L to the stress sums in fixed point (integer adds, so
-  in any order). The walk is compiled once per boundary, so the walled one holds none of
-  this.
+  in any order); on the cell's steps that take the stiffness sums, each owned row's terms
+  k_n d_i^4 / |d|^2 are added in the row's order to a per-row array while the entries are
+  walked (a row's entries are consecutive, and the CPU runs the threads in order), which
+  ``add_stiffness_rows`` of warpdem/contact/kernels.py rounds per row: the sums of the Warp
+  row walk ``scatter_rows``. The body is inlined once for each of the three cases with its
+  flags constant, so the walled walk holds none of the cell's code.
 
 ``tests/test_contact.py`` checks the bits against the Warp kernel, with and without rolling,
 twisting and the plastic rolling cap, and ``tests/test_periodic.py`` in a deforming cell with
-its sums. Used on the CPU, with walls and in the cell's steps that do not take the stiffness
-sums (those walk the rows, warpdem/contact/kernels.py); a GPU and other laws run the Warp
-kernels.
+its sums, on both kinds of the cell's steps. Used on the CPU, with walls and in a cell; a GPU
+and other laws run the Warp kernels.
 """
 
 import warp as wp

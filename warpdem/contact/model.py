@@ -95,9 +95,12 @@ class ContactLaw:
     native_scatter: object = None
     """Optional: ``native_scatter(k0, k1, entry_row, partner_row, entry_image, owned_count,
     position, velocity, angular_velocity, radius, params, cell, history, force, torque,
-    cell_sum)``, a Warp function giving the same bits as the scatter kernel's walk over
-    entries [k0, k1) with ``pair`` (with walls and in a periodic cell), faster, used on the
-    CPU (warpdem/contact/linear_walk.py; None: the Warp walk)."""
+    cell_sum, take_stiffness, row_stiffness, row_touching)``, a Warp function giving the same
+    bits as the scatter kernel's walk over entries [k0, k1) with ``pair``, with walls and in a
+    periodic cell, where ``take_stiffness`` 1 also adds each owned row's stiffness terms and
+    touching pairs, in the row's order, to ``row_stiffness`` and ``row_touching``
+    (warpdem/contact/kernels.py ``add_stiffness_rows``); faster, used on the CPU
+    (warpdem/contact/linear_walk.py; None: the Warp walk)."""
 
     def __post_init__(self) -> None:
         if self.history_type._length_ != self.history_width:
