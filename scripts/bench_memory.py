@@ -29,11 +29,13 @@ def tiled(path: str, n: int):
     from warpdem.packing import read_packing, tile_packing
 
     x0, r0 = read_packing(path)
-    period = x0.max(axis=0) - x0.min(axis=0) + 2.0 * r0.max()  # a file has no walls: its extent
+    # a file has no walls: its box is the extent of the spheres
+    lower = x0.min(axis=0) - r0.max()
+    period = x0.max(axis=0) - x0.min(axis=0) + 2.0 * r0.max()
     k = 1
     while k**3 * len(r0) < n:
         k += 1
-    x, r = tile_packing(x0, r0, period, k)
+    x, r = tile_packing(x0, r0, lower, period, k)
     return x - x.mean(axis=0), r
 
 

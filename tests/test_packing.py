@@ -67,9 +67,19 @@ def test_morton_order_is_local_and_a_function_of_the_positions():
     assert np.array_equal(shuffled[morton_order(shuffled)], ordered)
 
 
-def test_tile_packing_shifts_copies_by_the_box():
-    x = np.array([[0.1, 0.2, 0.3]])
-    centres, radii = tile_packing(x, np.array([0.05]), [1.0, 2.0, 3.0], 2)
-    assert len(radii) == 8 and np.all(radii == 0.05)
-    assert {tuple(c) for c in centres} == {(0.1 + i, 0.2 + 2 * j, 0.3 + 3 * k)
-                                           for i in (0, 1) for j in (0, 1) for k in (0, 1)}
+def test_tile_packing_mirrors_copies_across_the_walls():
+    """Box [(-1, 0, 1), (0, 2, 4)]: the sphere at offsets u = (0.1, 0.2, 0.3) from the lower
+    corner lies at c L + u in even copies c and at (c + 1) L - u in odd ones, per axis."""
+    lower, lengths = np.array([-1.0, 0.0, 1.0]), np.array([1.0, 2.0, 3.0])
+    u = np.array([0.1, 0.2, 0.3])
+    centres, radii = tile_packing((lower + u)[None], np.array([0.05]), lower, lengths, 3)
+    assert len(radii) == 27 and np.all(radii == 0.05)
+    along = [[c * length + v if c % 2 == 0 else (c + 1) * length - v for c in range(3)]
+             for v, length in zip(u, lengths)]
+    expected = {(lower[0] + a, lower[1] + b, lower[2] + c)
+                for a in along[0] for b in along[1] for c in along[2]}
+    assert {tuple(c) for c in centres} == expected
+    # a sphere touching the upper x wall meets its own image in the next copy
+    touching = (lower + np.array([lengths[0] - 0.04, 1.0, 1.0]))[None]
+    pair, _ = tile_packing(touching, np.array([0.05]), lower, lengths, 2)
+    assert np.allclose(np.linalg.norm(pair[4] - pair[0]), 0.08)

@@ -230,10 +230,20 @@ def morton_order(centres: np.ndarray) -> np.ndarray:
     return np.argsort(code, kind="stable")
 
 
-def tile_packing(centres: np.ndarray, radii: np.ndarray, lengths, copies: int):
-    """``copies`` x ``copies`` x ``copies`` copies of a packing, shifted by the box edge
-    ``lengths`` [m] along each axis (a dense sample's wall box: the copies meet where its
-    walls were); centres [m] shape (copies^3 N, 3), radii [m] shape (copies^3 N,)."""
-    shifts = np.stack(np.meshgrid(*[np.arange(copies)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    x = (centres[None, :, :] + shifts[:, None, :] * np.asarray(lengths)).reshape(-1, 3)
-    return x, np.tile(radii, len(shifts))
+def tile_packing(centres: np.ndarray, radii: np.ndarray, lower, lengths, copies: int):
+    """``copies`` x ``copies`` x ``copies`` copies of a packing in the box [lower, lower +
+    lengths] [m] (a dense sample's wall box), each copy the mirror image of its neighbours
+    across the planes where the walls were: copy c along an axis holds lower + c L + u for
+    even c and lower + (c + 1) L - u for odd c, u = x - lower. A sphere that touched a wall
+    then meets its own image there, at twice its wall overlap, where translated copies meet
+    at random offsets with gaps that leave loose spheres at every plane (docs/performance.md,
+    "Tiles mirrored").
+    Centres [m] shape (copies^3 N, 3), radii [m] shape (copies^3 N,)."""
+    lower = np.asarray(lower, dtype=float)
+    lengths = np.asarray(lengths, dtype=float)
+    offsets = centres - lower
+    index = np.stack(np.meshgrid(*[np.arange(copies)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    mirrored = (index % 2 == 1)[:, None, :]
+    x = lower + np.where(mirrored, (index[:, None, :] + 1) * lengths - offsets[None],
+                         index[:, None, :] * lengths + offsets[None])
+    return x.reshape(-1, 3), np.tile(radii, len(index))

@@ -36,7 +36,7 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
               seed: int = 1, pair_sum: str = "auto", tile: int = 1,
               assignments: list[str] | None = None) -> dict:
     """Prepare a sample and time ``steps`` shear steps; returns the JSON record. ``tile`` > 1:
-    the prepared sample is copied tile x tile x tile times (shifted by its wall box) and the
+    the prepared sample is copied tile x tile x tile times (mirrored across its walls) and the
     copies, in new walls, are timed without further preparation."""
     from warpdem.apps.triax import Triaxial
     from warpdem.config import ConfigError
@@ -53,10 +53,10 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
             raise ConfigError(f"bench: --tile {tile}: {count} particles, more than "
                               f"{MAX_TILED_PARTICLES}")
         spheres = test.sim.gather(["position", "radius"])
-        lengths = test.sim.walls.lengths.copy()
+        lower, lengths = test.sim.walls.lower.copy(), test.sim.walls.lengths.copy()
         test = Triaxial(config, comm)
-        test.generate(packing=tile_packing(spheres["position"], spheres["radius"], lengths,
-                                           tile))
+        test.generate(packing=tile_packing(spheres["position"], spheres["radius"], lower,
+                                           lengths, tile))
     prepare_time = time.perf_counter() - tick
     sim = test.sim
     sim.walls.set_stress((0, 1), config.test.confining_pressure)
