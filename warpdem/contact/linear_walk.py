@@ -18,6 +18,9 @@ Warp scatter kernel of the same law:
   each entry's forces to both particles in list order, so the adds are the row walk's
   (warpdem/contact/kernels.py). A last group's unused lanes repeat its last entry: they
   store that entry's history again and add -0.0, which leaves every value as it was;
+- pass 1 also requests (``__builtin_prefetch``) the four partner rows pass 2 reads and adds
+  to, and the partner positions, radii and history blocks of the entries 32 ahead, which it
+  reads next; a prefetch changes no value;
 - the open test is the exact one (the rounded overlap R_a + R_b - |d| > 0); the Warp law's
   early squared-distance test only chooses the branch sooner and implies the same answer;
 - in a periodic cell (warpdem/cell.py) the walk does what the cell's Warp kernel does: a
@@ -69,6 +72,10 @@ _BODY = r"""
         return vsub(v, vscale(n, vdot(v, n))); };
 
     const int* row = (const int*)entry_row.data;
+    // entries that may be read ahead (every array at least this long)
+    int entries = entry_row.shape[0];
+    if (partner_row.shape[0] < entries) entries = partner_row.shape[0];
+    if (history.shape[0] < entries) entries = history.shape[0];
     const int* partner = (const int*)partner_row.data;
     // a periodic cell (warpdem/cell.py): each entry's packed image difference, the cell's
     // lengths L (motion 0-2) and deformation rate D (motion 3-5), its stress sums
@@ -126,6 +133,21 @@ _BODY = r"""
         }
         v4 reach = v4{R[A[0]], R[A[1]], R[A[2]], R[A[3]]} + v4{R[B[0]], R[B[1]], R[B[2]], R[B[3]]};
         v4 distance = vlength(d);
+        // requested now (no effect on values): the partners' positions and radii and the
+        // history blocks of the entries 32 ahead, and what pass 2 reads and adds of these
+        // partners (docs/performance.md: on samples larger than the caches the walk waited
+        // for them)
+        for (int l = 0; l < 4; ++l) {
+            int ahead = k + 32 + l < entries ? k + 32 + l : entries - 1;
+            __builtin_prefetch(X + 3 * partner[ahead]);
+            __builtin_prefetch(R + partner[ahead]);
+            __builtin_prefetch(H + 10 * ahead, 1);
+            __builtin_prefetch(H + 10 * ahead + 8, 1);
+            __builtin_prefetch(V + 3 * B[l]);
+            __builtin_prefetch(W + 3 * B[l]);
+            __builtin_prefetch(F + 3 * B[l], 1);
+            __builtin_prefetch(T + 3 * B[l], 1);
+        }
         // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
         m4 inside = LANE_MASK(k, k1);
         m4 touching = (reach - distance > zero) & inside;
