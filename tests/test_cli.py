@@ -112,12 +112,22 @@ def test_bench_bad_tile_and_settings_exit_2(args, message):
     assert result.returncode == 2 and message in result.stderr
 
 
-def test_bench_tile_copies_the_prepared_sample():
-    """--tile 2: eight copies of the 200-sphere sample are timed."""
-    result = run_cli("bench", "--particles", "200", "--steps", "5", "--tile", "2")
-    assert result.returncode == 0, result.stderr
-    record = json.loads(result.stdout.strip().splitlines()[-1])
-    assert record["particles"] == 1600 and record["tile"] == 2
+@pytest.mark.parametrize("boundary", ["walls", "periodic"])
+def test_bench_tile_copies_the_prepared_sample(boundary):
+    """--tile 2: eight copies of the 200-sphere sample are timed, as dense as the sample (the
+    same porosity in a box twice as long; mirrored copies between walls, translated ones in a
+    cell) and as connected (translated copies between walls lost a fifth of the contacts, and
+    a cell fitted around them gained a third of the volume: docs/performance.md)."""
+    records = []
+    for tile in ("1", "2"):
+        result = run_cli("bench", "--particles", "200", "--steps", "5", "--tile", tile,
+                         "--set", f'sample.boundary="{boundary}"')
+        assert result.returncode == 0, result.stderr
+        records.append(json.loads(result.stdout.strip().splitlines()[-1]))
+    one, tiled = records
+    assert tiled["particles"] == 1600 and tiled["tile"] == 2
+    assert abs(tiled["porosity"] - one["porosity"]) < 1e-3
+    assert tiled["contacts_per_particle"] > 0.9 * one["contacts_per_particle"]
 
 
 HERTZ_QUICK = ["--set", "material.contact_law=\"hertz_mindlin\"", "--set",

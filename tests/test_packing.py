@@ -69,7 +69,8 @@ def test_morton_order_is_local_and_a_function_of_the_positions():
 
 def test_tile_packing_mirrors_copies_across_the_walls():
     """Box [(-1, 0, 1), (0, 2, 4)]: the sphere at offsets u = (0.1, 0.2, 0.3) from the lower
-    corner lies at c L + u in even copies c and at (c + 1) L - u in odd ones, per axis."""
+    corner lies at c L + u in even copies c and at (c + 1) L - u in odd ones, per axis (and at
+    c L + u in every copy without ``mirror``)."""
     lower, lengths = np.array([-1.0, 0.0, 1.0]), np.array([1.0, 2.0, 3.0])
     u = np.array([0.1, 0.2, 0.3])
     centres, radii = tile_packing((lower + u)[None], np.array([0.05]), lower, lengths, 3)
@@ -79,6 +80,12 @@ def test_tile_packing_mirrors_copies_across_the_walls():
     expected = {(lower[0] + a, lower[1] + b, lower[2] + c)
                 for a in along[0] for b in along[1] for c in along[2]}
     assert {tuple(c) for c in centres} == expected
+    # a periodic cell's copies are translated: lower + c L + u
+    shifted, _ = tile_packing((lower + u)[None], np.array([0.05]), lower, lengths, 2,
+                              mirror=False)
+    expected = [lower + u + np.array([a, b, c]) * lengths
+                for a in (0, 1) for b in (0, 1) for c in (0, 1)]  # the copies' order
+    assert np.allclose(shifted, expected, rtol=0.0, atol=1e-12)
     # a sphere touching the upper x wall meets its own image in the next copy
     touching = (lower + np.array([lengths[0] - 0.04, 1.0, 1.0]))[None]
     pair, _ = tile_packing(touching, np.array([0.05]), lower, lengths, 2)

@@ -230,20 +230,22 @@ def morton_order(centres: np.ndarray) -> np.ndarray:
     return np.argsort(code, kind="stable")
 
 
-def tile_packing(centres: np.ndarray, radii: np.ndarray, lower, lengths, copies: int):
+def tile_packing(centres: np.ndarray, radii: np.ndarray, lower, lengths, copies: int,
+                 mirror: bool = True):
     """``copies`` x ``copies`` x ``copies`` copies of a packing in the box [lower, lower +
-    lengths] [m] (a dense sample's wall box), each copy the mirror image of its neighbours
-    across the planes where the walls were: copy c along an axis holds lower + c L + u for
-    even c and lower + (c + 1) L - u for odd c, u = x - lower. A sphere that touched a wall
-    then meets its own image there, at twice its wall overlap, where translated copies meet
-    at random offsets with gaps that leave loose spheres at every plane (docs/performance.md,
-    "Tiles mirrored").
+    lengths] [m], filling [lower, lower + copies lengths]. ``mirror`` (a sample between
+    walls): each copy is the mirror image of its neighbours across the planes where the walls
+    were, copy c along an axis holding lower + c L + u for even c and lower + (c + 1) L - u
+    for odd c, u = x - lower, so a sphere that touched a wall meets its own image there, at
+    twice its wall overlap; translated copies would meet at random offsets and come apart
+    under load (docs/performance.md, fifth sitting). Without ``mirror`` (a periodic cell, its
+    centres inside it) the copies are translated, lower + c L + u: the cell's own images.
     Centres [m] shape (copies^3 N, 3), radii [m] shape (copies^3 N,)."""
     lower = np.asarray(lower, dtype=float)
     lengths = np.asarray(lengths, dtype=float)
     offsets = centres - lower
     index = np.stack(np.meshgrid(*[np.arange(copies)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    mirrored = (index % 2 == 1)[:, None, :]
+    mirrored = (mirror & (index % 2 == 1))[:, None, :]
     x = lower + np.where(mirrored, (index[:, None, :] + 1) * lengths - offsets[None],
                          index[:, None, :] * lengths + offsets[None])
     return x.reshape(-1, 3), np.tile(radii, len(index))

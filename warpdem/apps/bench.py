@@ -36,8 +36,9 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
               seed: int = 1, pair_sum: str = "auto", tile: int = 1,
               assignments: list[str] | None = None) -> dict:
     """Prepare a sample and time ``steps`` shear steps; returns the JSON record. ``tile`` > 1:
-    the prepared sample is copied tile x tile x tile times (mirrored across its walls) and the
-    copies, in new walls, are timed without further preparation."""
+    the prepared sample is copied tile x tile x tile times (mirrored across its walls, or
+    translated in a periodic cell: ``tile_packing``) into a box tile times as long, and the
+    copies are timed without further preparation."""
     from warpdem.apps.triax import Triaxial
     from warpdem.config import ConfigError
     from warpdem.diagnostics import diagnostics
@@ -52,11 +53,14 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
         if count > MAX_TILED_PARTICLES:
             raise ConfigError(f"bench: --tile {tile}: {count} particles, more than "
                               f"{MAX_TILED_PARTICLES}")
-        spheres = test.sim.gather(["position", "radius"])
-        lower, lengths = test.sim.walls.lower.copy(), test.sim.walls.lengths.copy()
+        sim = test.sim
+        spheres = sim.gather(["position", "radius"])
+        lower, lengths = sim.walls.lower.copy(), sim.walls.lengths.copy()
         test = Triaxial(config, comm)
-        test.generate(packing=tile_packing(spheres["position"], spheres["radius"], lower,
-                                           lengths, tile))
+        test.generate(packing=tile_packing(sim.cell_positions(spheres["position"]),
+                                           spheres["radius"], lower, lengths, tile,
+                                           mirror=not sim.periodic),
+                      box=(lower, lower + tile * lengths))
     prepare_time = time.perf_counter() - tick
     sim = test.sim
     sim.walls.set_stress((0, 1), config.test.confining_pressure)

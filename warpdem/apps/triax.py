@@ -135,9 +135,10 @@ class Triaxial:
 
     # ---- set-up ---------------------------------------------------------------------------
 
-    def generate(self, packing: tuple | None = None) -> None:
+    def generate(self, packing: tuple | None = None, box: tuple | None = None) -> None:
         """Phase 0: the particle set and the box; builds the Simulation. ``packing``: (centres,
-        radii) [m] to use instead of the configured sample (as an import)."""
+        radii) [m] to use instead of the configured sample (as an import), in the tightest box
+        around it or in ``box`` (lower, upper) [m]."""
         c = self.config
         rng = np.random.default_rng(c.sample.seed)
         sigma = c.test.confining_pressure
@@ -145,7 +146,10 @@ class Triaxial:
             packing = read_packing(c.sample.packing_file)
         if packing is not None:
             centres, radii = packing
-            lower, upper = fitted_box(centres, radii)
+            if box is None:
+                lower, upper = fitted_box(centres, radii)
+            else:
+                lower, upper = (np.asarray(v, dtype=float) for v in box)
             self.imported = True
         else:
             nominal = sample_radii(c.sample, rng)
