@@ -30,6 +30,10 @@ _PRELUDE = r"""
         v4 s = a.x * a.x; s += a.y * a.y; s += a.z * a.z;
         return __builtin_elementwise_sqrt(s); };
     auto vsel = [](m4 m, V3 a, V3 b) { return V3{m ? a.x : b.x, m ? a.y : b.y, m ? a.z : b.z}; };
+    // all bits set in the lanes first .. first + 3 that lie before end, clear past it
+    auto lane_mask = [](int first, int end) {
+        return m4{first + 0 < end ? -1LL : 0LL, first + 1 < end ? -1LL : 0LL,
+                  first + 2 < end ? -1LL : 0LL, first + 3 < end ? -1LL : 0LL}; };
     // the 3-vectors P[3 i .. 3 i + 2], i in I[0..3], in lanes ((x, y) pairs, then z); and back,
     // lane after lane (a lane that repeats an index stores the same values again)
     // two doubles at p, then two at q, in one register

@@ -98,10 +98,6 @@ _BODY = r"""
     double* F = (double*)force.data;
     double* T = (double*)torque.data;
 #define HISTORY(j) v4{h[0][j], h[1][j], h[2][j], h[3][j]}
-#define LANE_MASK(first, end) m4{(first) + 0 < (end) ? -1LL : 0LL, \
-                               (first) + 1 < (end) ? -1LL : 0LL, \
-                               (first) + 2 < (end) ? -1LL : 0LL, \
-                               (first) + 3 < (end) ? -1LL : 0LL}
 
     // pass 1: which entries touch (listed in order), and the history of those that opened
     int listed[LIST_SIZE], list_a[LIST_SIZE], list_b[LIST_SIZE], list_code[LIST_SIZE];
@@ -149,7 +145,7 @@ _BODY = r"""
             __builtin_prefetch(T + 3 * B[l], 1);
         }
         // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
-        m4 inside = LANE_MASK(k, k1);
+        m4 inside = lane_mask(k, k1);
         m4 touching = (reach - distance > zero) & inside;
         const double* h[4] = {H + 10 * K[0], H + 10 * K[1], H + 10 * K[2], H + 10 * K[3]};
         // a stored normal marks last step's contact (springs.py forget)
@@ -242,7 +238,7 @@ _BODY = r"""
         V3 f_a = V3{-f_b.x, -f_b.y, -f_b.z};
         V3 t_a = vsub(vcross(branch_a, f_a), m_total);
         V3 t_b = vadd(vcross(branch_b, f_b), m_total);
-        m4 used = LANE_MASK(g, count);
+        m4 used = lane_mask(g, count);
         if (stiffness) {
             // cell.py pair_axis_stiffness, k_n d_i^4 / |d|^2 with k_n = F_n / u, added in the
             // row's order (its entries are walked in order: kernels.py scatter_rows' sum)
@@ -321,7 +317,6 @@ _BODY = r"""
         }
     }
 #undef HISTORY
-#undef LANE_MASK
 """.replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4)).replace(
     "SAME_IMAGE", str(int(SAME_IMAGE))).replace("IMAGE_BIAS", str(int(IMAGE_BIAS)))
 

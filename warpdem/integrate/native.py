@@ -71,8 +71,7 @@ _SNIPPET = native_snippet(r"""
         scatter(X, I, x);
         if (periodic) {
             // cell.py add_sphere_stress: F (x) (x_old - c) + m v (x) v, symmetric parts
-            m4 used = {i + 0 < i1 ? -1LL : 0LL, i + 1 < i1 ? -1LL : 0LL,
-                       i + 2 < i1 ? -1LL : 0LL, i + 3 < i1 ? -1LL : 0LL};
+            m4 used = lane_mask(i, i1);
             V3 arm = vsub(x_old, corner);
             V3 mv = vscale(v, m);
             add_fixed(0, f.x * arm.x + mv.x * v.x, used);
