@@ -53,13 +53,13 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
         if count > MAX_TILED_PARTICLES:
             raise ConfigError(f"bench: --tile {tile}: {count} particles, more than "
                               f"{MAX_TILED_PARTICLES}")
-        sim = test.sim
-        spheres = sim.gather(["position", "radius"])
-        lower, lengths = sim.walls.lower.copy(), sim.walls.lengths.copy()
+        prepared = test.sim
+        spheres = prepared.gather(["position", "radius"])
+        lower, lengths = prepared.walls.lower.copy(), prepared.walls.lengths.copy()
         test = Triaxial(config, comm)
-        test.generate(packing=tile_packing(sim.cell_positions(spheres["position"]),
+        test.generate(packing=tile_packing(prepared.cell_positions(spheres["position"]),
                                            spheres["radius"], lower, lengths, tile,
-                                           mirror=not sim.periodic),
+                                           mirror=not prepared.periodic),
                       box=(lower, lower + tile * lengths))
     prepare_time = time.perf_counter() - tick
     sim = test.sim
