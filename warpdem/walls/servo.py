@@ -83,8 +83,6 @@ class WallServo:
         self.volume = 0.0
         """Box volume kept by VOLUME axes [m^3]."""
         self.previous = np.zeros(6)
-        self.velocity = np.zeros(6)
-        """Inward wall speeds of the last step [m/s]."""
 
     @property
     def lengths(self) -> np.ndarray:
@@ -159,25 +157,31 @@ class WallServo:
     def advance(self, wall_force: np.ndarray, wall_stiffness: np.ndarray, dt: float) -> None:
         """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step.
 
-        (Arithmetic on Python floats: the same IEEE operations as numpy's on these few
-        numbers, at a fraction of numpy's per-call cost, which a step pays every time.)"""
-        lx, ly, lz = lengths = (self.upper - self.lower).tolist()
+        (Arithmetic on Python floats, read from the arrays once and written back once: the
+        same IEEE operations as numpy's on these few numbers, at a fraction of numpy's
+        per-call and per-index cost, which a step pays every time. The exponential stays
+        numpy's, so its last bit cannot differ from the one earlier runs used.)"""
+        lower, upper = self.lower.tolist(), self.upper.tolist()
+        lx, ly, lz = lengths = [hi - lo for hi, lo in zip(upper, lower)]
         areas = (ly * lz, lx * lz, lx * ly)
         force = wall_force.tolist()
         stiffness = wall_stiffness.tolist()
         previous = self.previous.tolist()
         step_limit = self.max_velocity * dt
         inward = [0.0] * 6
-        if AxisControl.MEAN_STRESS in self.control or AxisControl.B_VALUE in self.control:
+        control = self.control
+        if AxisControl.MEAN_STRESS in control or AxisControl.B_VALUE in control:
             self.coupled_goals(self.axis_stresses(wall_force))
-        for axis in range(3):
-            mode = self.control[axis]
+        volume_axes = []
+        for axis, mode in enumerate(control):
             if mode == AxisControl.STRAIN_RATE:
-                if self.ramp_steps[axis] > 0:
-                    self.current_rate[axis] += ((self.strain_rate[axis] - self.current_rate[axis])
-                                                / self.ramp_steps[axis])
+                rate = float(self.current_rate[axis])
+                ramp = float(self.ramp_steps[axis])
+                if ramp > 0:
+                    rate += (float(self.strain_rate[axis]) - rate) / ramp
+                    self.current_rate[axis] = rate
                 # d ln L = -rate dt, shared between the two walls
-                shift = 0.5 * lengths[axis] * (1.0 - float(np.exp(-self.current_rate[axis] * dt)))
+                shift = 0.5 * lengths[axis] * (1.0 - float(np.exp(-rate * dt)))
                 inward[2 * axis] = inward[2 * axis + 1] = shift
             elif mode in SERVOED:
                 goal_force = float(self.goal[axis]) * areas[axis]
@@ -190,7 +194,8 @@ class WallServo:
                     delta = min(max(delta, -step_limit), step_limit)
                     inward[w] = previous[w] = ((1.0 - self.stress_damping) * delta
                                                + self.memory * previous[w])
-        volume_axes = [a for a in range(3) if self.control[a] == AxisControl.VOLUME]
+            elif mode == AxisControl.VOLUME:
+                volume_axes.append(axis)
         if volume_axes:
             moved = [lengths[a] - inward[2 * a] - inward[2 * a + 1] for a in range(3)]
             fixed_part = np.prod([moved[a] for a in range(3) if a not in volume_axes])
@@ -199,9 +204,8 @@ class WallServo:
             for a in volume_axes:
                 inward[2 * a] = inward[2 * a + 1] = float(0.5 * lengths[a] * (1.0 - scale))
         self.previous[:] = previous
-        self.lower += inward[0::2]
-        self.upper -= inward[1::2]
-        self.velocity = np.array(inward) / dt
+        self.lower[:] = [lo + step for lo, step in zip(lower, inward[0::2])]
+        self.upper[:] = [hi - step for hi, step in zip(upper, inward[1::2])]
 
     @classmethod
     def from_state(cls, state: dict, stress_damping: float, memory: float,
