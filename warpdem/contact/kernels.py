@@ -126,6 +126,10 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         periodic cell has no walls: ``force`` unchanged."""
         if wp.static(periodic):
             return force
+        # most spheres touch no wall: wall w's overlap r - g_w (g_w the rounded gap x - lo or
+        # hi - x) is positive exactly when r > g_w, so none touches when r <= every gap
+        if wp.min(wp.min(x - wall_lo), wp.min(wall_hi - x)) >= r:
+            return force
         out = force
         for w in range(6):
             axis = w // 2
