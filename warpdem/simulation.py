@@ -13,8 +13,9 @@ In a periodic cell (``boundary = "periodic"``, warpdem/cell.py) there are no wal
 the cell's contact stress sums, step 4 its kinetic sums, and in step 5 the cell's servo (the
 same WallServo, reading the cell as six walls) changes the lengths and every row that is read is
 remapped affinely.
-Steps 4 and 6 share one collective (two non-blocking Allreduces, O(log P): a SUM of the 18
-wall and 10 cell integers and a MAX of the displacement's bit pattern), started after the
+Steps 4 and 6 share one collective (with walls one non-blocking Allreduce, O(log P): a SUM of
+the 18 wall integers and two rank counts that decide a rebuild; in a cell a SUM of its 10
+integers and a MAX of the displacement's bit pattern, ``_start_reduce``), started after the
 integration and
 completed after the next step's ghost refresh (one wait per step for the other ranks). A
 step launches two (gather: three) recorded kernels and reads two small status arrays; it
@@ -128,8 +129,9 @@ class Simulation:
         self._wall_sum_host = host_reader(self.wall_sum)
         self._cell_sum_host = host_reader(self.cell_sum)
         self._sums = 18 + periodic_cell.CELL_SUM_SIZE
-        self._step_buffer = np.zeros(self._sums + 1, dtype=np.int64)
-        self._step_reduced = np.zeros(self._sums + 1, dtype=np.int64)
+        # the sums, then (walls) two rank counts or (a cell) the displacement's bit pattern
+        self._step_buffer = np.zeros(self._sums + 2, dtype=np.int64)
+        self._step_reduced = np.zeros(self._sums + 2, dtype=np.int64)
         self._pending = False
         self._requests: list = []
         self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
@@ -499,20 +501,34 @@ class Simulation:
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
     def _start_reduce(self, moved: float) -> None:
-        """Start the step's collective: exact wall sums (int64 SUM) and the largest displacement
-        (MAX; non-negative doubles order like their int64 bit patterns)."""
+        """Start the step's collective from this rank's largest displacement ``moved`` [m]:
+        the exact wall and cell sums (int64 SUM) and what the rebuild decision needs.
+
+        With walls, two counts summed with the rest: the ranks whose displacement is not
+        finite, and those whose displacement plus the radius growth exceeds skin / 2. The
+        decision "largest displacement + growth > skin / 2" holds exactly when some rank's
+        own does (rounding is monotonic), so one SUM stands for the MAX. In a cell the
+        decision adds the cell's deformation, known only after the sums, so the largest
+        displacement itself is reduced (MAX of the int64 bit patterns, which order like
+        non-negative doubles): two reductions. Each is O(log P)."""
         local = self._step_buffer
         n = self._sums
         local[:18] = self._wall_sum_host()
         local[18:n] = self._cell_sum_host()
-        local[n:] = np.array([moved], dtype=np.float64).view(np.int64)
+        if self.periodic:
+            local[n] = np.float64(moved).view(np.int64)
+        else:
+            finite = math.isfinite(moved)
+            local[n] = not finite
+            local[n + 1] = finite and moved + self.radius_growth > 0.5 * self.skin
         if self.comm.size > 1:
-            # two reductions (O(log P) each): integer sums are exact in any order, and the
-            # MAX of the bit patterns is the MAX of the non-negative doubles
             reduced = self._step_reduced
-            self._requests = [
-                self.comm.Iallreduce(local[:n], reduced[:n], op=MPI.SUM),
-                self.comm.Iallreduce(local[n:], reduced[n:], op=MPI.MAX)]
+            if self.periodic:
+                self._requests = [
+                    self.comm.Iallreduce(local[:n], reduced[:n], op=MPI.SUM),
+                    self.comm.Iallreduce(local[n:n + 1], reduced[n:n + 1], op=MPI.MAX)]
+            else:
+                self._requests = [self.comm.Iallreduce(local, reduced, op=MPI.SUM)]
         self._pending = True
 
     def _finish_step(self) -> None:
@@ -530,8 +546,8 @@ class Simulation:
             reduced = self._step_buffer
         self._pending = False
         n = self._sums
-        moved = float(reduced[n:].view(np.float64)[0])
         if self.periodic:
+            moved = float(reduced[n:n + 1].view(np.float64)[0])
             self.wall_sums = reduced[:18].copy()  # zero (no walls); the cell's view follows
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
             sums = reduced[18:n].copy()
@@ -541,14 +557,17 @@ class Simulation:
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
             self._cell_as_walls()
             moved += self._deform_cell(lower, lengths)
+            unstable = not math.isfinite(moved)
+            rebuild = moved + self.radius_growth > 0.5 * self.skin
         else:
             self._set_wall_sums(reduced[:18])
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
+            unstable, rebuild = reduced[n] > 0, reduced[n + 1] > 0
         self.step_count += 1
         self.time += self.dt
-        if not math.isfinite(moved):
+        if unstable:
             raise UnstableError(f"non-finite position or velocity at step {self.step_count}")
-        if moved + self.radius_growth > 0.5 * self.skin:
+        if rebuild:
             self.needs_rebuild = True
         self.timers["wait"] += waited
         self.timers["walls"] += time.perf_counter() - tick - waited
