@@ -316,3 +316,44 @@ def test_native_walk_gives_the_warp_walk_bits(material):
         touching.append(now)
         part_filled += nl.current.used % 4 != 0 and nl.current.used - 1 in held
     assert min(len(t) for t in touching) > 100 and opened > 5 and part_filled > 0
+
+
+def test_native_wall_pass_gives_the_warp_wall_pass_bits():
+    """The linear law's native wall pass (warpdem/contact/linear_walk.py ``wall_rows``) and
+    the Warp ``scatter_walls``, each stepping the same jostling cloud in a box whose walls
+    press into it (spheres on faces, edges and corners: one, two and three walls at once):
+    positions, velocities, spins and the 18 exact wall sums bit for bit at every 10th step,
+    while wall contacts form and open."""
+    rng = np.random.default_rng(11)
+    r = 1.0e-3
+    grid = np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    positions = grid * 2.0 * r + rng.uniform(-0.08 * r, 0.08 * r, grid.shape)
+    radii = r * rng.uniform(0.97, 1.03, len(grid))
+    velocities = rng.uniform(-10.0, 10.0, grid.shape)
+    # walls 0.95 r beyond the outer layers' mean centres: with the jitter of 0.08 r, most of
+    # the outer spheres overlap them, by up to 0.13 r
+    lower, upper = np.full(3, -0.95 * r), np.full(3, 8.0 * r + 0.95 * r)
+    sims = [scene(positions, radii, young=Y, lower=lower, upper=upper, velocities=velocities,
+                  friction_angle_deg=30.0, stiffness_ratio=0.5) for _ in range(2)]
+    native, warp = sims
+    warp.kernels = dataclasses.replace(warp.kernels, scatter_walls_native=None)
+    contacts, walls_touched = [], []
+    for block in range(20):
+        for sim in sims:
+            sim.step(10)
+        assert native._record()["forces"][-1].kernel is native.kernels.scatter_walls_native
+        assert warp._record()["forces"][-1].kernel is warp.kernels.scatter_walls
+        for name in ("position", "velocity", "angular_velocity"):
+            a, b = (getattr(sim.particles, name).numpy() for sim in sims)
+            assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
+        assert np.array_equal(native.wall_sums, warp.wall_sums), block
+        contacts.append(native.wall_contacts.copy())
+        x = native.particles.position.numpy()[:len(radii)]
+        gaps = np.concatenate([x - lower, upper - x], axis=1)
+        walls_touched.append(np.bincount((gaps < radii[:, None]).sum(axis=1), minlength=4))
+    contacts = np.array(contacts)
+    # spheres on one, two and three walls at once (faces, edges, corners) at every check
+    assert np.array(walls_touched)[:, 1:4].min() > 0
+    # every wall held contacts (most of the 5 x 5 spheres of its face), and their number
+    # changed as spheres bounced off and came back
+    assert contacts.min() >= 5 and len({tuple(c) for c in contacts}) > 5

@@ -24,6 +24,8 @@ the decomposition. Two ways give exactly that sum:
   (``scatter_native``, with walls and in a cell): the same values, adds and sums, four
   touching entries at a time; on the cell's stiffness steps it walks the entries too and
   sums each row's terms in the row's order, which ``add_stiffness_rows`` then rounds.
+  Its ``native_walls`` (the linear law's too) runs the wall pass in ``scatter_walls``' place
+  (``scatter_walls_native``): the same adds and sums, in plain C.
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
   particle, its incoming entries (rows of lower-pid partners, ascending) and then its own row
@@ -58,6 +60,11 @@ ENTRIES_PER_THREAD = wp.constant(64)
 order, so any count gives the same adds; 32-256 were about equally fast, docs/performance.md)."""
 
 
+WALL_ROWS_PER_THREAD = wp.constant(1024)
+"""Consecutive owned rows one thread of a native wall pass takes (the CPU runs the threads
+in order, so any count gives the same adds)."""
+
+
 @dataclass(frozen=True)
 class LawKernels:
     """The kernels of one law (see ``kernels_for``)."""
@@ -69,6 +76,8 @@ class LawKernels:
     scatter_native: wp.Kernel | None
     """The law's ``native_scatter`` in ``scatter``'s place (the same bits; CPU)."""
     scatter_walls: wp.Kernel
+    scatter_walls_native: wp.Kernel | None
+    """The law's ``native_walls`` in ``scatter_walls``' place (the same bits; CPU, walls)."""
     scatter_rows: wp.Kernel
     pair_forces: wp.Kernel
     gather_forces: wp.Kernel
@@ -301,6 +310,23 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         if wp.dot(push, push) > Real(0.0):
             wp.atomic_add(force, a, push)
 
+    scatter_walls_native = None
+    if law.native_walls is not None and not periodic:
+        native_walls = law.native_walls
+
+        @wp.kernel(enable_backward=False, module="unique")
+        def scatter_walls_native(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                                 params: Params, wall_lo: Vec3, wall_hi: Vec3,
+                                 force_resolution: Real, stiffness_resolution: Real,
+                                 owned_count: int, force: wp.array(dtype=Vec3),
+                                 wall_sum: wp.array(dtype=wp.int64)):
+            """``scatter_walls`` with the law's native pass, WALL_ROWS_PER_THREAD rows a
+            thread (the same bits)."""
+            a0 = wp.tid() * WALL_ROWS_PER_THREAD
+            native_walls(a0, wp.min(a0 + WALL_ROWS_PER_THREAD, owned_count), position, radius,
+                         params, wall_lo, wall_hi, force_resolution, stiffness_resolution,
+                         force, wall_sum)
+
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_rows(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
                      velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
@@ -479,7 +505,8 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         if c.normal > Real(0.0):
             force_b[i] = c.normal * wp.normalize(d) + c.tangential
 
-    return LawKernels(stiffness_sums, scatter, scatter_native, scatter_walls, scatter_rows,
+    return LawKernels(stiffness_sums, scatter, scatter_native, scatter_walls,
+                      scatter_walls_native, scatter_rows,
                       pair_forces, gather_forces, measure_contacts, measure_pairs, entry_forces,
                       wall_branch_forces)
 
@@ -549,7 +576,15 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                                       record_cmd=True))
     else:
         launches = [launch_entries(kernels.scatter, sums)]
-    if not cell.periodic:
+    native_walls = kernels.scatter_walls_native is not None and wp.get_device(p.device).is_cpu
+    if not cell.periodic and native_walls:
+        require_contiguous([p.position, p.radius, p.force, wall_sum], "the native wall pass")
+        launches.append(wp.launch(kernels.scatter_walls_native,
+                                  dim=-(-p.owned_count // WALL_ROWS_PER_THREAD),
+                                  inputs=[p.position, p.radius, params, *walls, p.owned_count],
+                                  outputs=[p.force, wall_sum], device=p.device,
+                                  record_cmd=True))
+    elif not cell.periodic:
         launches.append(wp.launch(kernels.scatter_walls, dim=p.owned_count,
                                   inputs=[p.position, p.radius, params, *walls],
                                   outputs=[p.force, wall_sum], device=p.device,

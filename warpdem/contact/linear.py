@@ -8,7 +8,7 @@ import math
 import warp as wp
 
 from warpdem.contact.laws import normal_stiffness
-from warpdem.contact.linear_walk import scatter_entries
+from warpdem.contact.linear_walk import scatter_entries, wall_rows
 from warpdem.contact.model import ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
@@ -78,4 +78,4 @@ LAW = ContactLaw(
     stiffness_scale=lambda material, r_mean: material.young_modulus * r_mean,
     mean_pair_stiffness=lambda material, r_mean: (material.young_modulus * r_mean,
                                                   material.stiffness_ratio),
-    native_scatter=scatter_entries(LinearParams))
+    native_scatter=scatter_entries(LinearParams), native_walls=wall_rows(LinearParams))

@@ -1,5 +1,5 @@
 """The linear spring law's scatter walk on the CPU in native code (a Warp native snippet),
-four touching entries at a time in SIMD lanes.
+four touching entries at a time in SIMD lanes, and its wall pass (``wall_rows``).
 
 The law is warpdem/contact/linear.py's normal spring with the springs of
 warpdem/contact/springs.py. Warp's CPU code generation never packs one thread's work across
@@ -34,7 +34,14 @@ Warp scatter kernel of the same law:
   row walk ``scatter_rows``. The body is inlined once for each of the three cases with its
   flags constant, so the walled walk holds none of the cell's code.
 
-``tests/test_contact.py`` checks the bits against the Warp kernel, with and without rolling,
+The wall pass does what ``scatter_walls`` of warpdem/contact/kernels.py does with the law's
+``linear_wall`` (warpdem/contact/linear.py), row after row in plain C: the same early test,
+the walls 0..5 in order, each touching wall's push added to the row's sum as a whole 3-vector
+(its zero components too, which can turn a -0.0 into +0.0 as Warp's vector add does), the
+sum added to the force when not zero, and the same rounded integers to the wall sums. Warp's
+kernel spent about 6 ns a row on this (docs/performance.md).
+
+``tests/test_contact.py`` checks the bits against the Warp kernels, with and without rolling,
 twisting and the plastic rolling cap, and ``tests/test_periodic.py`` in a deforming cell with
 its sums, on both kinds of the cell's steps. Used on the CPU, with walls and in a cell; a GPU
 and other laws run the Warp kernels.
@@ -380,3 +387,76 @@ def scatter_entries(params_type):
                      row_touching)
 
     return scatter
+
+
+_WALL_SNIPPET = native_snippet(r"""
+    const double* X = (const double*)position.data;
+    const double* R = (const double*)radius.data;
+    double* F = (double*)force.data;
+    long long* S = (long long*)wall_sum.data;
+    // kernels.py wall_plane: walls 0..5 = x-, x+, y-, y+, z-, z+
+    const double plane[6] = {wall_lo[0], wall_hi[0], wall_lo[1], wall_hi[1], wall_lo[2],
+                             wall_hi[2]};
+    for (int a = a0; a < a1; ++a) {
+        const double* x = X + 3 * a;
+        const double r = R[a];
+        // laws.py wall_overlap of each wall; kernels.py wall_forces' early test (no wall
+        // within reach) is the same as "no overlap positive", taken here without branches
+        double u[6];
+        bool touches = false;
+        for (int w = 0; w < 6; ++w) {
+            u[w] = (w % 2 == 0 ? 1.0 : -1.0) * (plane[w] - x[w / 2]) + r;
+            touches |= u[w] > 0.0;
+        }
+        if (!touches) continue;
+        double out[3] = {0.0, 0.0, 0.0};
+        for (int w = 0; w < 6; ++w) {
+            const int axis = w / 2;
+            const double side = w % 2 == 0 ? 1.0 : -1.0;
+            if (u[w] > 0.0) {
+                // linear.py linear_wall
+                const double k_wall = young * r;
+                const double fw = k_wall * u[w];
+                double push[3] = {0.0, 0.0, 0.0};
+                push[axis] = side * fw;
+                out[0] = out[0] + push[0];
+                out[1] = out[1] + push[1];
+                out[2] = out[2] + push[2];
+                S[w] += (long long)::round(fw / force_resolution);
+                S[6 + w] += (long long)::round(k_wall / stiffness_resolution);
+                S[12 + w] += 1;
+            }
+        }
+        if (out[0] * out[0] + out[1] * out[1] + out[2] * out[2] > 0.0) {
+            double* f = F + 3 * a;
+            f[0] = f[0] + out[0];
+            f[1] = f[1] + out[1];
+            f[2] = f[2] + out[2];
+        }
+    }
+""")
+
+
+@wp.func_native(_WALL_SNIPPET)
+def walls_native(a0: int, a1: int, position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+                 young: Real, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
+                 stiffness_resolution: Real, force: wp.array(dtype=Vec3),
+                 wall_sum: wp.array(dtype=wp.int64)):
+    """Rows [a0, a1): the linear law's wall forces added to each row's force after its pair
+    forces, and each touching wall's force, stiffness and contact to the fixed-point sums
+    (see the module notes). Arrays contiguous."""
+    ...
+
+
+def wall_rows(params_type):
+    """The law's ``native_walls`` (warpdem/contact/model.py) for its params struct."""
+
+    @wp.func
+    def walls(a0: int, a1: int, position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
+              params: params_type, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
+              stiffness_resolution: Real, force: wp.array(dtype=Vec3),
+              wall_sum: wp.array(dtype=wp.int64)):
+        walls_native(a0, a1, position, radius, params.young, wall_lo, wall_hi,
+                     force_resolution, stiffness_resolution, force, wall_sum)
+
+    return walls
