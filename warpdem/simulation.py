@@ -124,9 +124,13 @@ class Simulation:
         self.params = self.law.build_params(material, self._dt)
         self._constants_version = 0
         self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
+        self.wall_planes = wp.zeros(2, dtype=Vec3, device=device)
+        """The wall planes the force kernels read: lower corner, upper corner [m]."""
+        self._wall_planes_host = self.wall_planes.numpy()
         self.cell_sum = wp.zeros(periodic_cell.CELL_SUM_SIZE, dtype=wp.int64, device=device)
         self.status = wp.zeros(2, dtype=Real, device=device)
         self._wall_sum_host = host_reader(self.wall_sum)
+        self._status_host = host_reader(self.status)
         self._cell_sum_host = host_reader(self.cell_sum)
         self._sums = 18 + periodic_cell.CELL_SUM_SIZE
         # the sums, then (walls) two rank counts or (a cell) the displacement's bit pattern
@@ -362,9 +366,8 @@ class Simulation:
                self.cell_stress_resolution, self.cell_stiffness_resolution)
         if self._launches is not None and self._launches[0] == key:
             return self._launches[1]
-        lower, upper = self._wall_planes()
-        walls = [Vec3(*lower), Vec3(*upper),
-                 Real(self.force_resolution), Real(self.stiffness_resolution)]
+        self._set_wall_planes()
+        walls = [self.wall_planes, Real(self.force_resolution), Real(self.stiffness_resolution)]
         def forces(kernels):
             return record_force_launches(kernels, self.pair_gather, p, nl, self.params,
                                          self.cell_constants(), walls, self.wall_sum,
@@ -386,12 +389,15 @@ class Simulation:
         self._launches = (key, launches)
         return launches
 
-    def _wall_planes(self) -> tuple:
-        """The wall planes the force kernels see: the servo's walls, or none in a cell."""
+    def _set_wall_planes(self) -> None:
+        """The wall planes the force kernels read (``wall_planes``: lower, upper corner): the
+        servo's walls, or none in a cell."""
+        host = self._wall_planes_host
         if self.periodic:
-            far = np.full(3, periodic_cell.FAR_WALL)
-            return -far, far
-        return self.walls.lower, self.walls.upper
+            host[0], host[1] = -periodic_cell.FAR_WALL, periodic_cell.FAR_WALL
+        else:
+            host[0], host[1] = self.walls.lower, self.walls.upper
+        write_back(self.wall_planes, host)
 
     def cell_constants(self) -> periodic_cell.Cell:
         """The Cell struct (one per pair of resolutions), its motion array set to the servo's
@@ -427,10 +433,7 @@ class Simulation:
             self.cell_sum.zero_()
         else:
             self.wall_sum.zero_()
-            if forces:
-                # the last launch takes the walls (the scatter's wall pass or the gather pass)
-                forces[-1].set_param_by_name("wall_lo", Vec3(*self.walls.lower))
-                forces[-1].set_param_by_name("wall_hi", Vec3(*self.walls.upper))
+            self._set_wall_planes()
         if not self.pair_gather:
             self.particles.force.zero_()
             self.particles.torque.zero_()
@@ -497,7 +500,7 @@ class Simulation:
         self.status.zero_()
         launches = self._record()
         launches["integrate"].launch()
-        status = self.status.numpy()
+        status = self._status_host()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
     def _start_reduce(self, moved: float) -> None:

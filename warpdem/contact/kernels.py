@@ -298,15 +298,15 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                      params: Params, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
+                      params: Params, wall_planes: wp.array(dtype=Vec3), force_resolution: Real,
                       stiffness_resolution: Real, force: wp.array(dtype=Vec3),
                       wall_sum: wp.array(dtype=wp.int64)):
         """Scatter form, after ``scatter``: each owned row's wall forces, added after all its
         pair forces (every later row lists only higher pids)."""
         a = wp.tid()
-        push = wall_forces(position[a], radius[a], params, wall_lo, wall_hi, force_resolution,
-                           stiffness_resolution, Vec3(Real(0.0), Real(0.0), Real(0.0)),
-                           wall_sum)
+        push = wall_forces(position[a], radius[a], params, wall_planes[0], wall_planes[1],
+                           force_resolution, stiffness_resolution,
+                           Vec3(Real(0.0), Real(0.0), Real(0.0)), wall_sum)
         if wp.dot(push, push) > Real(0.0):
             wp.atomic_add(force, a, push)
 
@@ -316,7 +316,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
 
         @wp.kernel(enable_backward=False, module="unique")
         def scatter_walls_native(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                                 params: Params, wall_lo: Vec3, wall_hi: Vec3,
+                                 params: Params, wall_planes: wp.array(dtype=Vec3),
                                  force_resolution: Real, stiffness_resolution: Real,
                                  owned_count: int, force: wp.array(dtype=Vec3),
                                  wall_sum: wp.array(dtype=wp.int64)):
@@ -324,8 +324,8 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
             thread (the same bits)."""
             a0 = wp.tid() * WALL_ROWS_PER_THREAD
             native_walls(a0, wp.min(a0 + WALL_ROWS_PER_THREAD, owned_count), position, radius,
-                         params, wall_lo, wall_hi, force_resolution, stiffness_resolution,
-                         force, wall_sum)
+                         params, wall_planes[0], wall_planes[1], force_resolution,
+                         stiffness_resolution, force, wall_sum)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_rows(visit: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
@@ -416,8 +416,9 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                       incoming_count: wp.array(dtype=wp.int32),
                       incoming_entry: wp.array(dtype=wp.int32),
                       pair_force: wp.array(dtype=Vec3), pair_torque_a: wp.array(dtype=Vec3),
-                      pair_torque_b: wp.array(dtype=Vec3), params: Params, wall_lo: Vec3,
-                      wall_hi: Vec3, force_resolution: Real, stiffness_resolution: Real,
+                      pair_torque_b: wp.array(dtype=Vec3), params: Params,
+                      wall_planes: wp.array(dtype=Vec3), force_resolution: Real,
+                      stiffness_resolution: Real,
                       force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3),
                       wall_sum: wp.array(dtype=wp.int64)):
         """Gather form, second pass over owned rows: lower-pid partners' entries (ascending),
@@ -434,7 +435,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         for e in range(e0, e0 + partner_count[i]):
             f = f - pair_force[e]
             t = t + pair_torque_a[e]
-        force[i] = wall_forces(position[i], radius[i], params, wall_lo, wall_hi,
+        force[i] = wall_forces(position[i], radius[i], params, wall_planes[0], wall_planes[1],
                                force_resolution, stiffness_resolution, f, wall_sum)
         torque[i] = t
 
@@ -528,8 +529,9 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                           walls: list, wall_sum: wp.array, cell_sum: wp.array) -> list:
     """Recorded launches of one step's contact and wall forces over the particles ``p`` and
     the neighbour list ``nl``: the scatter kernel, or the pair pass and the gather pass. The
-    last launch takes the walls ``[lower, upper, force resolution, stiffness resolution]``
-    (its wall_lo / wall_hi are set before each launch); the launches that read the pairs
+    last launch takes the walls ``[planes, force resolution, stiffness resolution]``, planes
+    an array of the lower and the upper corner that the caller keeps current (read at each
+    launch, so nothing is re-recorded as the walls move); the launches that read the pairs
     take ``cell`` (set before each launch in a periodic cell, warpdem/cell.py)."""
     history = nl.current.history
     lists = [nl.partner_row, nl.row_start, nl.partner_count, nl.entry_image]
