@@ -578,17 +578,18 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
                                       record_cmd=True))
     else:
         launches = [launch_entries(kernels.scatter, sums)]
-    native_walls = kernels.scatter_walls_native is not None and wp.get_device(p.device).is_cpu
-    if not cell.periodic and native_walls:
-        require_contiguous([p.position, p.radius, p.force, wall_sum], "the native wall pass")
-        launches.append(wp.launch(kernels.scatter_walls_native,
-                                  dim=-(-p.owned_count // WALL_ROWS_PER_THREAD),
-                                  inputs=[p.position, p.radius, params, *walls, p.owned_count],
-                                  outputs=[p.force, wall_sum], device=p.device,
-                                  record_cmd=True))
-    elif not cell.periodic:
-        launches.append(wp.launch(kernels.scatter_walls, dim=p.owned_count,
-                                  inputs=[p.position, p.radius, params, *walls],
+    if not cell.periodic:
+        # the law's native wall pass on the CPU (WALL_ROWS_PER_THREAD rows a thread), else
+        # Warp's (a row a thread)
+        if kernels.scatter_walls_native is not None and wp.get_device(p.device).is_cpu:
+            require_contiguous([p.position, p.radius, p.force, wall_sum], "the native wall pass")
+            wall_pass, threads, rows = (kernels.scatter_walls_native,
+                                        -(-p.owned_count // WALL_ROWS_PER_THREAD),
+                                        [p.owned_count])
+        else:
+            wall_pass, threads, rows = kernels.scatter_walls, p.owned_count, []
+        launches.append(wp.launch(wall_pass, dim=threads,
+                                  inputs=[p.position, p.radius, params, *walls, *rows],
                                   outputs=[p.force, wall_sum], device=p.device,
                                   record_cmd=True))
     # Warp records nothing for a launch of no threads (no entries, or no walls to test)
