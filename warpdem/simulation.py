@@ -523,7 +523,7 @@ class Simulation:
         else:
             finite = math.isfinite(moved)
             local[n] = not finite
-            local[n + 1] = finite and moved + self.radius_growth > 0.5 * self.skin
+            local[n + 1] = finite and self._exceeds_skin(moved)
         if self.comm.size > 1:
             reduced = self._step_reduced
             if self.periodic:
@@ -533,6 +533,11 @@ class Simulation:
             else:
                 self._requests = [self.comm.Iallreduce(local, reduced, op=MPI.SUM)]
         self._pending = True
+
+    def _exceeds_skin(self, moved: float) -> bool:
+        """The rebuild test: a displacement bound ``moved`` [m] plus the radius growth since
+        the build beyond skin / 2."""
+        return moved + self.radius_growth > 0.5 * self.skin
 
     def _finish_step(self) -> None:
         """Complete the pending step: wall sums, wall motion, clock, rebuild decision."""
@@ -561,7 +566,7 @@ class Simulation:
             self._cell_as_walls()
             moved += self._deform_cell(lower, lengths)
             unstable = not math.isfinite(moved)
-            rebuild = moved + self.radius_growth > 0.5 * self.skin
+            rebuild = self._exceeds_skin(moved)
         else:
             self._set_wall_sums(reduced[:18])
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
