@@ -43,6 +43,36 @@ def test_random_cloud_has_no_overlap_and_stays_inside():
     assert np.array_equal(x, again)
 
 
+
+def _cloud_by_numpy(radii, lower, upper, rng):
+    """The random cloud as numpy's operations define it: each candidate drawn with
+    ``rng.uniform(lo, hi)``, tested against every placed sphere with the dot of the 3-vector
+    d (brute force; no grid)."""
+    centres = np.zeros((len(radii), 3))
+    placed = []
+    for index in np.argsort(-radii, kind="stable"):
+        r = radii[index]
+        while True:
+            x = rng.uniform(lower + r, upper - r)
+            if all((centres[o] - x) @ (centres[o] - x) >= (radii[o] + r) ** 2 for o in placed):
+                centres[index] = x
+                placed.append(index)
+                break
+    return centres
+
+
+def test_random_cloud_is_the_cloud_numpy_operations_give():
+    """The grid and Python floats of random_cloud decide every candidate as numpy's uniform
+    draw and dot product do: the same centres to the bit, and the generator left where the
+    same draws leave it."""
+    sample = SampleConfig(particles=400)
+    r = sample_radii(sample, np.random.default_rng(6)) * 0.8
+    lower, upper = box_for(r / 0.8, 0.4)
+    fast, reference = np.random.default_rng(7), np.random.default_rng(7)
+    x = random_cloud(r, lower, upper, fast)
+    assert x.tobytes() == _cloud_by_numpy(r, lower, upper, reference).tobytes()
+    assert fast.random() == reference.random()
+
 def test_packing_text_round_trip(tmp_path):
     """Write and read 'x y z r' lines exactly; '#' lines are ignored."""
     rng = np.random.default_rng(5)

@@ -47,54 +47,63 @@ def box_for(radii: np.ndarray, porosity: float, aspect_ratio: float = 1.0):
     return -half, half
 
 
+# the 27 cells around a grid cell, the cell itself included
+_NEIGHBOUR_CELLS = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+
+
 def random_cloud(radii: np.ndarray, lower, upper, rng: np.random.Generator,
                  max_tries: int = 2000) -> np.ndarray:
     """Centres [m] of non-overlapping spheres placed at random inside the box.
 
     Larger spheres are placed first; each is retried until it overlaps no placed sphere and no
-    wall. Raises ConfigError when the box is too full to place them.
+    wall. Raises ConfigError when the box is too full to place them. Runs on Python floats
+    (the same IEEE operations as numpy on 3-vectors: the candidate lo + (hi - lo) u is what
+    ``rng.uniform`` draws, |d|^2 summed x, y, z in turn what numpy's dot gives).
     """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
     n = len(radii)
     cell = 2.0 * float(radii.max())
-    dims = np.maximum(1, np.floor((upper - lower) / cell).astype(int))
-    grid: dict[tuple, list[int]] = {}
+    dims = np.maximum(1, np.floor((upper - lower) / cell).astype(int)).tolist()
+    lx, ly, lz = lower.tolist()
+    # grid cell -> (x, y, z, r) of the spheres placed in it
+    grid: dict[tuple, list[tuple]] = {}
     centres = np.zeros((n, 3))
-    order = np.argsort(-radii, kind="stable")
-    for index in order:
-        r = radii[index]
+    for index in np.argsort(-radii, kind="stable").tolist():
+        r = float(radii[index])
         lo, hi = lower + r, upper - r
         if np.any(hi <= lo):
             raise ConfigError(f"sample: a sphere of radius {r:.3g} m does not fit in the box")
+        (x0, y0, z0), (sx, sy, sz) = lo.tolist(), (hi - lo).tolist()
         for _ in range(max_tries):
-            x = rng.uniform(lo, hi)
-            c = tuple(np.minimum(((x - lower) / cell).astype(int), dims - 1))
-            clear = True
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    for dz in (-1, 0, 1):
-                        for other in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ()):
-                            d = centres[other] - x
-                            reach = radii[other] + r
-                            if d @ d < reach * reach:
-                                clear = False
-                                break
-                        if not clear:
-                            break
-                    if not clear:
-                        break
-                if not clear:
-                    break
-            if clear:
-                centres[index] = x
-                grid.setdefault(c, []).append(index)
+            # rng.uniform(lo, hi), which is lo + (hi - lo) u, without its per-call cost
+            u, v, w = rng.random(3).tolist()
+            x, y, z = x0 + sx * u, y0 + sy * v, z0 + sz * w
+            i = min(int((x - lx) / cell), dims[0] - 1)
+            j = min(int((y - ly) / cell), dims[1] - 1)
+            k = min(int((z - lz) / cell), dims[2] - 1)
+            if not _overlaps_placed(grid, i, j, k, x, y, z, r):
+                centres[index] = (x, y, z)
+                grid.setdefault((i, j, k), []).append((x, y, z, r))
                 break
         else:
             raise ConfigError(
                 f"sample.particles = {n}: could not place sphere {index} without overlap after "
                 f"{max_tries} tries: raise sample.cloud_porosity")
     return centres
+
+
+def _overlaps_placed(grid: dict, i: int, j: int, k: int, x: float, y: float, z: float,
+                     r: float) -> bool:
+    """Whether a sphere at (x, y, z) [m] of radius r [m] in grid cell (i, j, k) overlaps a
+    placed sphere of the 27 cells around it."""
+    for di, dj, dk in _NEIGHBOUR_CELLS:
+        for ox, oy, oz, other_r in grid.get((i + di, j + dj, k + dk), ()):
+            dx, dy, dz = ox - x, oy - y, oz - z
+            reach = other_r + r
+            if dx * dx + dy * dy + dz * dz < reach * reach:
+                return True
+    return False
 
 
 def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
