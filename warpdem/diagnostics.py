@@ -1,6 +1,6 @@
 """Global, decomposition-independent diagnostics of a Simulation (collective): the contact
-force sums per particle (the law's force kernels, warpdem/contact/kernels.py), then pid-ordered
-exact sums (warpdem/parallel/reduce.py)."""
+force sums per particle (the law's force kernels, warpdem/contact/kernels.py), then correctly
+rounded sums (warpdem/parallel/reduce.py)."""
 
 import math
 
@@ -10,7 +10,7 @@ from mpi4py import MPI
 
 from warpdem.contact.kernels import gather_contacts
 from warpdem.neighbor.pairs import entry_index
-from warpdem.parallel.reduce import max_all, ordered_sum
+from warpdem.parallel.reduce import max_all, rounded_sum
 from warpdem.types import Vec3
 
 
@@ -51,7 +51,6 @@ def diagnostics(sim) -> dict:
     rotational [J]; solid_volume [m^3]; radius_mean, radius_min, radius_max [m].
     """
     measure_contacts(sim)
-    pid = sim.owned("pid")
     f = sim.owned("force")
     v = sim.owned("velocity")
     w = sim.owned("angular_velocity")
@@ -67,8 +66,8 @@ def diagnostics(sim) -> dict:
         r,
     ])
     comm = sim.comm
-    sums = ordered_sum(comm, pid, columns)
-    n = comm.allreduce(len(pid), op=MPI.SUM)
+    sums = rounded_sum(comm, columns)
+    n = comm.allreduce(len(r), op=MPI.SUM)
     contacts2 = sums[2]
     mean_contact = sums[1] / contacts2 if contacts2 > 0 else 0.0
     unbalanced = (sums[0] / n) / mean_contact if mean_contact > 0 else 1.0

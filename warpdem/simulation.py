@@ -38,7 +38,7 @@ from warpdem.contact.registry import LAWS
 from warpdem.integrate.kernels import record_integrate, scale_radii
 from warpdem.neighbor.pairs import NeighborList, host_reader, write_back
 from warpdem.parallel.domain import Domain
-from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, ordered_sum
+from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, rounded_sum
 from warpdem.state import Particles
 from warpdem.types import Real, Vec3
 from warpdem.walls.servo import WallServo
@@ -284,7 +284,7 @@ class Simulation:
             self.neighbor.set_host_rows({k: v[rows] for k, v in history.items()}, 0)
         self.r_max = max_all(self.comm, float(r.max()) if count else 0.0)
         if self.stiffness_resolution == 0.0:
-            r_mean = ordered_sum(self.comm, pid[rows], r)[0] / max(1, self.global_count())
+            r_mean = rounded_sum(self.comm, r)[0] / max(1, self.global_count())
             self.stiffness_resolution = self.law.stiffness_scale(
                 self.material, max(r_mean, 1e-300)) * 2.0**-FIXED_POINT_BITS
             self.cell_stress_resolution = self.force_resolution * r_mean

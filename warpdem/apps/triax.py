@@ -15,7 +15,7 @@ Phases, each with its stop criterion (logged when it ends):
 3 shear        axial walls at a true strain rate (in for compression, out for extension) that
                starts from rest and reaches the target with test.rate_ramp_steps as time
                constant; lateral walls servo-held at sigma_r; ends at the target |axial strain|.
-The same code runs on any communicator: all decisions use exact or pid-ordered global sums.
+The same code runs on any communicator: all decisions use exact or correctly rounded global sums.
 """
 
 import dataclasses

@@ -3,9 +3,9 @@
 - ``exact_sum``: int64 fixed-point values (as the contact kernel writes for the walls) summed
   with an integer Allreduce; integer addition is associative, so every rank and every rank
   count gets the same bits.
-- ``ordered_sum``: float values of owned particles summed exactly (allgather, then a correctly
-  rounded math.fsum); used for diagnostics at record intervals (unbalanced force, kinetic
-  energy, ...).
+- ``rounded_sum``: float values of owned particles summed exactly (allgather, then a correctly
+  rounded math.fsum, whose result does not depend on the order of the values); used for
+  diagnostics at record intervals (unbalanced force, kinetic energy, ...).
 """
 
 import math
@@ -34,13 +34,15 @@ def gather_by_pid(comm: MPI.Comm, pid: np.ndarray, columns: np.ndarray) -> np.nd
     return np.concatenate(parts)[np.argsort(all_pid, kind="stable")]
 
 
-def ordered_sum(comm: MPI.Comm, pid: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """Column sums over all owned particles of all ranks, in ascending pid order [k]."""
+def rounded_sum(comm: MPI.Comm, columns: np.ndarray) -> np.ndarray:
+    """Column sums over all owned particles of all ranks, each the correctly rounded sum of its
+    values [k] (math.fsum), so the same bits in any order and on any decomposition."""
     columns = np.asarray(columns, dtype=np.float64)
-    columns = columns.reshape(len(pid), columns.shape[1] if columns.ndim > 1 else 1)
-    rows = gather_by_pid(comm, pid, columns)
-    # fsum is correctly rounded, so the result does not even depend on the order
-    return np.array([math.fsum(rows[:, c]) for c in range(columns.shape[1])])
+    columns = columns.reshape(len(columns), columns.shape[1] if columns.ndim > 1 else 1)
+    if comm.size > 1:
+        columns = np.concatenate(comm.allgather(columns))
+    # over Python floats: fsum over a numpy column would box each value as a numpy scalar
+    return np.array([math.fsum(column) for column in columns.T.tolist()])
 
 
 def max_all(comm: MPI.Comm, value: float) -> float:
