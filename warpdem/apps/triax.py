@@ -314,8 +314,10 @@ class Triaxial:
         growth = c.prepare.growth_interval
         while True:
             self._phase_budget("expand")
-            for _ in range(check):
-                if (sim.step_count - loop["start"]) % growth == 0:
+            stepped = 0
+            while stepped < check:
+                since_start = sim.step_count - loop["start"]
+                if since_start % growth == 0:
                     stiffness = (self.packing_stiffness(loop["radius_mean"])
                                  if control.growth_cap > 0.0 else 0.0)
                     factor = control.multiplier(float(np.mean(self.stresses())),
@@ -325,7 +327,11 @@ class Triaxial:
                         if loop["porosity"] < 1.0:
                             # the solid volume grew as factor^3 in the fixed box
                             loop["porosity"] = 1.0 - (1.0 - loop["porosity"]) * factor**3
-                sim.step()
+                # the steps up to the next growth in one call, so that on several ranks each
+                # step's collective completes behind the next step's ghost refresh
+                count = min(check - stepped, growth - since_start % growth)
+                sim.step(count)
+                stepped += count
             d = self.record()
             loop["porosity"] = d["porosity"]
             loop["radius_mean"] = d["radius_mean"]
