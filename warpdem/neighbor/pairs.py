@@ -432,6 +432,17 @@ class NeighborList:
         store.used = base + added
         self.version += 1
 
+    def keep_rows(self, rows: np.ndarray) -> None:
+        """Rows ``rows`` become rows 0 ... len(rows) - 1, in that order, with their entries
+        (which stay where they are in the store)."""
+        store = self.current
+        for name in ("start", "count"):
+            array = getattr(store, name)
+            host = array.numpy()
+            host[:len(rows)] = host[rows]
+            write_back(array, host)
+        self.version += 1
+
     def arrays(self) -> list[wp.array]:
         """Every Warp array held (for memory accounting)."""
         out = self.current.arrays() + self.spare.arrays()

@@ -217,13 +217,16 @@ class Domain:
                     self.migrated_with_history += int(np.count_nonzero(loaded))
             if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
                 continue
-            kept = self._pack(particles, neighbor, stay)
-            rows = [kept] + arrived
-            count = sum(len(p["pid"]) for p in rows)
+            # the rows that stay move up in order, their list entries where they are; the
+            # arrivals follow them
+            count = len(stay) + sum(len(p["pid"]) for p in arrived)
             particles.reserve(count)
             neighbor.reserve(particles.capacity, neighbor.slots)
-            start = 0
-            for packet in rows:
+            for name in EXCHANGE_FIELDS:
+                particles.set_rows(name, particles.host(name)[stay])
+            neighbor.keep_rows(stay)
+            start = len(stay)
+            for packet in arrived:
                 self._unpack(particles, neighbor, packet, start)
                 start += len(packet["pid"])
             particles.owned_count = count
