@@ -106,3 +106,45 @@ def test_pair_forces_are_equal_and_opposite_in_a_dense_packing():
     f = sim.owned("force")
     assert np.abs(f).sum() > 0
     assert np.linalg.norm(f.sum(axis=0)) < 1e-12 * np.abs(f).sum()
+
+
+def test_native_search_lists_what_the_warp_kernel_lists():
+    """The CPU's native search (warpdem/neighbor/native.py) writes the Warp kernel's lists, to
+    the entry: the same counts, pid-sorted partners and demand, with ghost rows (which list
+    owned partners only), image rows (which list nothing) and rows past the scratch width."""
+    import warp as wp
+
+    from warpdem.neighbor import kernels, native
+    from warpdem.types import Real
+
+    x, r = random_packing(800, 11, box=0.5e-3)
+    sim = scene(x, r, box=0.6e-3)
+    sim.rebuild()
+    nl, p = sim.neighbor, sim.particles
+    total = p.total_count
+    owned = total - 150  # the last rows play ghosts
+    self_row = np.full(total, -1, dtype=np.int32)
+    self_row[owned + 10:owned + 20] = 3  # and some of them images of an owned sphere
+    lower, upper = sim.walls.lower, sim.walls.upper
+    grid = nl.make_grid(lower, upper, 2.0 * float(r.max()) + nl.skin)
+    search = [p.position, p.radius, p.pid, nl.cell_of, nl.cell_start, nl.cell_count,
+              nl.cell_items, grid, Real(nl.skin), owned,
+              wp.array(self_row, dtype=wp.int32, device=sim.device)]
+    for slots in (2, 16):  # 2: many rows overflow, and are counted on
+        lists = []
+        for kernel, dim, extra in ((kernels.build_verlet_list, total, []),
+                                   (native.build_verlet_list_native,
+                                    -(-total // native.ROWS_PER_THREAD), [total])):
+            out = [wp.full((total, slots), -1, dtype=wp.int32, device=sim.device),
+                   wp.zeros((total, slots), dtype=wp.int64, device=sim.device),
+                   wp.zeros(total, dtype=wp.int32, device=sim.device),
+                   wp.zeros(1, dtype=wp.int32, device=sim.device)]
+            wp.launch(kernel, dim=dim, inputs=search + extra, outputs=out, device=sim.device)
+            lists.append([a.numpy() for a in out])
+        (row_w, pid_w, count_w, demand_w), (row_n, pid_n, count_n, demand_n) = lists
+        assert np.array_equal(count_w, count_n) and demand_w[0] == demand_n[0]
+        assert np.any(count_w > slots) == (slots == 2)
+        assert np.all(count_w[owned + 10:owned + 20] == 0)
+        written = np.arange(slots)[None, :] < np.minimum(count_w, slots)[:, None]
+        assert np.array_equal(row_w[written], row_n[written])
+        assert np.array_equal(pid_w[written], pid_n[written])

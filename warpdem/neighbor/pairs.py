@@ -38,7 +38,7 @@ import warp as wp
 from mpi4py import MPI
 
 from warpdem.cell import IMAGE_BIAS, SAME_IMAGE, resolve_images
-from warpdem.neighbor import kernels
+from warpdem.neighbor import kernels, native
 from warpdem.state import Particles, grow_capacity
 from warpdem.types import Real, Vec3
 
@@ -280,17 +280,18 @@ class NeighborList:
             wp.launch(kernels.fill_cells, dim=total, inputs=[self.cell_of, self.cell_start],
                       outputs=[self.cell_cursor, self.cell_items], device=self.device)
             self.demand.zero_()
-            wp.launch(
-                kernels.build_verlet_list,
-                dim=total,
-                inputs=[
-                    position, particles.radius, particles.pid, self.cell_of,
-                    self.cell_start, self.cell_count, self.cell_items, grid, Real(self.skin),
-                    owned, particles.self_row,
-                ],
-                outputs=[self.build_row, self.build_pid, new.count, self.demand],
-                device=self.device,
-            )
+            search = [position, particles.radius, particles.pid, self.cell_of, self.cell_start,
+                      self.cell_count, self.cell_items, grid, Real(self.skin), owned,
+                      particles.self_row]
+            outputs = [self.build_row, self.build_pid, new.count, self.demand]
+            if wp.get_device(self.device).is_cpu:
+                # the same lists in native code (warpdem/neighbor/native.py)
+                wp.launch(native.build_verlet_list_native,
+                          dim=-(-total // native.ROWS_PER_THREAD), inputs=search + [total],
+                          outputs=outputs, device=self.device)
+            else:
+                wp.launch(kernels.build_verlet_list, dim=total, inputs=search, outputs=outputs,
+                          device=self.device)
             demand = self.comm.allreduce(int(self.demand.numpy()[0]), op=MPI.MAX)
             if demand <= self.slots:
                 break
