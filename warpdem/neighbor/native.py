@@ -53,12 +53,10 @@ _SNIPPET = r"""
                 for (int q = start[first + x_lo]; q < q_end; ++q) {
                     const int j = items[q];
                     const long long pj = P[j];
-                    // the three tests in one branch, taken for about one candidate in ten:
-                    // the pid test alone is a coin toss the predictor cannot learn
+                    if (pj <= p || (ghost && j >= owned_count)) continue;
                     const double dx = X[3 * j] - x, dy = X[3 * j + 1] - y, dz = X[3 * j + 2] - z;
                     const double reach = r + R[j] + skin;
-                    const bool near = dx * dx + dy * dy + dz * dz < reach * reach;
-                    if ((pj > p) & !(ghost & (j >= owned_count)) & near) {
+                    if (dx * dx + dy * dy + dz * dz < reach * reach) {
                         if (count < slots) {
                             int k = count;
                             while (k > 0 && row_pid[k - 1] > pj) {
