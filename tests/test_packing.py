@@ -43,7 +43,6 @@ def test_random_cloud_has_no_overlap_and_stays_inside():
     assert np.array_equal(x, again)
 
 
-
 def _cloud_by_numpy(radii, lower, upper, rng):
     """The random cloud as numpy's operations define it: each candidate drawn with
     ``rng.uniform(lo, hi)``, tested against every placed sphere with the dot of the 3-vector
@@ -72,6 +71,7 @@ def test_random_cloud_is_the_cloud_numpy_operations_give():
     x = random_cloud(r, lower, upper, fast)
     assert x.tobytes() == _cloud_by_numpy(r, lower, upper, reference).tobytes()
     assert fast.random() == reference.random()
+
 
 def test_packing_text_round_trip(tmp_path):
     """Write and read 'x y z r' lines exactly; '#' lines are ignored."""

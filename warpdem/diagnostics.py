@@ -67,7 +67,7 @@ def diagnostics(sim) -> dict:
     ])
     comm = sim.comm
     sums = rounded_sum(comm, columns)
-    n = comm.allreduce(len(r), op=MPI.SUM)
+    n = sim.global_count()
     contacts2 = sums[2]
     mean_contact = sums[1] / contacts2 if contacts2 > 0 else 0.0
     unbalanced = (sums[0] / n) / mean_contact if mean_contact > 0 else 1.0
