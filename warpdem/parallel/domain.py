@@ -27,7 +27,7 @@ a subdomain narrower than W (too many ranks for the sample), or a periodic cell 
 ``DecompositionError`` raised on every rank at the same rebuild.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import warp as wp
@@ -62,16 +62,20 @@ class HaloLink:
     dest: int
     source: int
     tag: int
-    pack: object
-    """Recorded pack launch, or None when nothing is sent."""
-    send: wp.array
+    pack: tuple
+    """Recorded pack launches into each of the two send buffers, or None when nothing is
+    sent."""
+    send: tuple
+    """The two send buffers, used in turn (``Domain.refresh_ghosts``)."""
     index: wp.array
     """Rows packed (kept alive for the recorded launch)."""
     unpack: object
     """Recorded unpack launch, or None when nothing is received."""
     recv: wp.array
-    send_host: np.ndarray
+    send_host: tuple
     recv_host: np.ndarray
+    sending: list = field(default_factory=lambda: [None, None])
+    """The last send from each buffer, if not yet waited for."""
 
 
 @dataclass
@@ -108,12 +112,15 @@ class Domain:
         self.send_lists: list[tuple[int, int, np.ndarray, int, np.ndarray]] = []
         """Per axis and direction: (axis, destination, rows sent, source, rows received)."""
         self._refresh_plan = None
+        self._refreshes = 0
+        """Refreshes so far (which of the two send buffers a refresh packs)."""
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
         """Of those, particles that carried non-zero contact history."""
 
     def close(self) -> None:
+        self._complete_sends()
         self.cart.Free()
 
     def exchanges(self, axis: int) -> bool:
@@ -259,6 +266,7 @@ class Domain:
         to this rank itself (a periodic axis it does not share) is an image of a sphere it
         owns: its ``self_row`` names that sphere's row (-1 on every other row)."""
         self.send_lists = []
+        self._complete_sends()
         self._refresh_plan = None
         particles.ghost_count = 0
         owned = particles.owned_count
@@ -311,6 +319,13 @@ class Domain:
                 self.send_lists.append((axis, dest, rows, source,
                                         np.arange(start, start + count)))
 
+    def _complete_sends(self) -> None:
+        """Wait for the sends of the refresh plan in use (before it is dropped)."""
+        for stage in self._refresh_plan or []:
+            for link in stage.links:
+                MPI.Request.Waitall([r for r in link.sending if r is not None])
+                link.sending = [None, None]
+
     def _record_refresh(self, particles: Particles) -> list[HaloStage]:
         """The refresh plan (made once per build): per axis with messages one stage, its
         copies and those of earlier axes without messages first; then a last stage for the
@@ -355,16 +370,19 @@ class Domain:
                 index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32,
                                  device=device)
                 first = int(recv_rows[0]) if len(recv_rows) else 0
-                send = wp.zeros((len(rows), 9), dtype=Real, device=device)
+                send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
+                             for _ in range(2))
                 recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
-                pack = wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
-                                 outputs=[send], device=device, record_cmd=True)
+                pack = tuple(wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
+                                       outputs=[buffer], device=device, record_cmd=True)
+                             for buffer in send)
                 unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
                                    outputs=forward, device=device, record_cmd=True)
                 links.append(HaloLink(
                     dest=dest, source=source, tag=tag, pack=pack if len(rows) else None,
                     send=send, index=index, unpack=unpack if len(recv_rows) else None,
-                    recv=recv, send_host=send.numpy(), recv_host=recv.numpy()))
+                    recv=recv, send_host=tuple(buffer.numpy() for buffer in send),
+                    recv_host=recv.numpy()))
             if links:
                 stage(links)
         stage([])
@@ -376,9 +394,17 @@ class Domain:
         then unpack kernels; the next axis forwards what this one received. The ghosts a rank
         sends itself are copied row to row, no message (the same values arrive), in one
         launch per run of axes without messages; those that image an owned sphere are not
-        copied at all (the contact kernels read that sphere's row)."""
+        copied at all (the contact kernels read that sphere's row).
+
+        A refresh waits for its receives only. Its sends complete later: a send completes
+        once the other rank has taken the message, so waiting for it would also wait for
+        that rank to reach its receive. Each link packs into its two send buffers in turn,
+        and the send from a buffer is complete before the buffer is packed again: that rank
+        took the message before it sent the one this rank received in between."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
+        turn = self._refreshes % 2
+        self._refreshes += 1
         for stage in self._refresh_plan:
             if stage.copy is not None:
                 stage.copy.launch()
@@ -386,11 +412,14 @@ class Domain:
             requests = [self.cart.Irecv(link.recv_host, source=link.source, tag=link.tag)
                         for link in messages if link.source >= 0]
             for link in messages:
+                if link.sending[turn] is not None:
+                    link.sending[turn].Wait()
                 if link.pack is not None:
-                    link.pack.launch()
+                    link.pack[turn].launch()
                 if link.dest >= 0:
-                    host = link.send_host if link.send.device.is_cpu else link.send.numpy()
-                    requests.append(self.cart.Isend(host, dest=link.dest, tag=link.tag))
+                    buffer = link.send[turn]
+                    host = link.send_host[turn] if buffer.device.is_cpu else buffer.numpy()
+                    link.sending[turn] = self.cart.Isend(host, dest=link.dest, tag=link.tag)
             MPI.Request.Waitall(requests)
             for link in messages:
                 if link.unpack is not None:
