@@ -36,13 +36,16 @@ from mpi4py import MPI
 from warpdem.cell import wrap_images, wrapped
 from warpdem.neighbor.pairs import NeighborList, write_back
 from warpdem.parallel.kernels import copy_halo, pack_halo, unpack_halo
-from warpdem.state import PARTICLE_FIELDS, Particles, Role
+from warpdem.state import PARTICLE_FIELDS, Particles, Role, grow_capacity
 from warpdem.types import Real
 
 EXCHANGE_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.EXCHANGE]
 BORDER_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.BORDER]
 FORWARD_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.FORWARD]
 assert FORWARD_FIELDS == ["position", "velocity", "angular_velocity"], "halo kernels pack these"
+HEADER = 8
+"""float64 slots before the buffers in each rank's part of the shared window: its stage
+counters (int64; a refresh has at most three stages with messages)."""
 
 
 class DecompositionError(RuntimeError):
@@ -69,13 +72,17 @@ class HaloLink:
     """The two send buffers, used in turn (``Domain.refresh_ghosts``)."""
     index: wp.array
     """Rows packed (kept alive for the recorded launch)."""
-    unpack: object
-    """Recorded unpack launch, or None when nothing is received."""
-    recv: wp.array
+    unpack: tuple
+    """Recorded unpack launches, one per receive buffer, or None when nothing is received."""
+    recv: tuple
+    """Receive buffers: one for messages, or the source's two send buffers in the node's
+    shared window."""
     send_host: tuple
     recv_host: np.ndarray
     sending: list = field(default_factory=lambda: [None, None])
-    """The last send from each buffer, if not yet waited for."""
+    """Messages: the last send from each buffer, if not yet waited for."""
+    ready: np.ndarray | None = None
+    """The shared window: the source's stage counters (int64), or None."""
 
 
 @dataclass
@@ -114,6 +121,12 @@ class Domain:
         self._refresh_plan = None
         self._refreshes = 0
         """Refreshes so far (which of the two send buffers a refresh packs)."""
+        self._node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+        self._window = None
+        """The ranks' shared window for the ghost refresh (all ranks on one node, CPU)."""
+        self._window_doubles = 0
+        self._ready = np.zeros(0, dtype=np.int64)
+        """This rank's stage counters in the window: the refresh whose rows it packed."""
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
@@ -121,7 +134,46 @@ class Domain:
 
     def close(self) -> None:
         self._complete_sends()
+        self._free_window()
+        self._node.Free()
         self.cart.Free()
+
+    def _shares_memory(self, device) -> bool:
+        """Whether the ghost refresh goes through a shared window: every rank on this node,
+        several ranks, on the CPU (collective answer: the same on every rank)."""
+        local = wp.get_device(device).is_cpu and self._node.size == self.comm.size
+        return self.comm.size > 1 and self.comm.allreduce(local, op=MPI.LAND)
+
+    def _free_window(self) -> None:
+        if self._window is not None:
+            self._window.Unlock_all()
+            self._window.Free()
+            self._window = None
+            self._window_doubles = 0
+
+    def _segment(self, doubles: int) -> np.ndarray:
+        """This rank's part of the shared window, at least ``doubles`` float64 after the
+        stage counters (collective: a rank that needs more makes every rank allocate anew,
+        counters zeroed before any rank reads them)."""
+        grow = self.comm.allreduce(HEADER + doubles > self._window_doubles, op=MPI.LOR)
+        if grow:
+            self._free_window()
+            size = grow_capacity(HEADER + doubles, 0)
+            self._window = MPI.Win.Allocate_shared(8 * size, 8, comm=self._node)
+            self._window.Lock_all(MPI.MODE_NOCHECK)
+            self._window_doubles = size
+            mine = np.frombuffer(self._window.tomemory(), dtype=np.float64)
+            mine[:HEADER].view(np.int64)[:] = 0
+            self._window.Sync()
+            self.comm.Barrier()
+        return np.frombuffer(self._window.tomemory(), dtype=np.float64)
+
+    def _segment_of(self, rank: int) -> np.ndarray:
+        """The shared window's part of cart rank ``rank``."""
+        node_rank = MPI.Group.Translate_ranks(self.cart.group, [rank], self._node.group)[0]
+        buffer, _ = self._window.Shared_query(node_rank)
+        return np.frombuffer(buffer, dtype=np.float64)
+
 
     def exchanges(self, axis: int) -> bool:
         """Whether ``axis`` has ghosts and migration (decomposed, or periodic)."""
@@ -327,9 +379,12 @@ class Domain:
                 link.sending = [None, None]
 
     def _record_refresh(self, particles: Particles) -> list[HaloStage]:
-        """The refresh plan (made once per build): per axis with messages one stage, its
-        copies and those of earlier axes without messages first; then a last stage for the
-        copies after the last message."""
+        """The refresh plan (made once per build, on every rank at the same refresh): per axis
+        with messages one stage, its copies and those of earlier axes without messages first;
+        then a last stage for the copies after the last message. Through the shared window,
+        each link's two send buffers lie in this rank's part of it, after the stage counters,
+        and its receive buffers are the source's send buffers for this rank (their offsets
+        exchanged once per plan)."""
         device = particles.device
         me = self.cart.Get_rank()
         forward = [particles.position, particles.velocity, particles.angular_velocity]
@@ -337,6 +392,27 @@ class Domain:
         root = np.arange(particles.total_count, dtype=np.int32)
         copies: list[np.ndarray] = []
         stages: list[HaloStage] = []
+        shared = self._shares_memory(device)
+        # the links per axis: (destination, rows sent, source, rows received)
+        axes = sorted({entry[0] for entry in self.send_lists})
+        linked = {axis: [] for axis in axes}
+        for entry_axis, dest, rows, source, recv_rows in self.send_lists:
+            if dest == me and source == me:
+                root[recv_rows] = root[rows]
+                # an image of an owned sphere is read through that sphere's row: the build
+                # points its entries there (warpdem/cell.py resolve_images): no copy
+                imaged = np.asarray(recv_rows, dtype=np.int32)
+                imaged = imaged[root[imaged] >= particles.owned_count]
+                linked[entry_axis].append(imaged if len(imaged) else None)
+            else:
+                linked[entry_axis].append((dest, rows, source, recv_rows))
+        mine = None
+        if shared:
+            sent = [len(link[1]) for axis in axes for link in linked[axis]
+                    if isinstance(link, tuple)]
+            mine = self._segment(2 * 9 * sum(sent))
+            self._ready = mine[:HEADER].view(np.int64)
+        offset = HEADER
 
         def stage(links: list[HaloLink]) -> None:
             copy, rows = None, ()
@@ -350,39 +426,54 @@ class Domain:
             if copy is not None or links:
                 stages.append(HaloStage(copy=copy, copy_rows=rows, links=links))
 
-        axes = sorted({entry[0] for entry in self.send_lists})
+        def buffers(segment: np.ndarray, start: int, count: int) -> tuple:
+            """The two buffers of ``count`` rows at ``start`` of a window segment."""
+            if count == 0:
+                return tuple(wp.zeros((0, 9), dtype=Real, device=device) for _ in range(2))
+            views = (segment[start:start + 9 * count],
+                     segment[start + 9 * count:start + 18 * count])
+            return tuple(wp.array(ptr=view.ctypes.data, dtype=Real, shape=(count, 9),
+                                  device=device, copy=False) for view in views)
+
         for axis in axes:
             links = []
-            for entry_axis, dest, rows, source, recv_rows in self.send_lists:
-                if entry_axis != axis:
+            for link in linked[axis]:
+                if not isinstance(link, tuple):
+                    if link is not None:
+                        copies.append(link)
                     continue
-                if dest == me and source == me:
-                    root[recv_rows] = root[rows]
-                    # an image of an owned sphere is read through that sphere's row: the
-                    # build points its entries there (warpdem/cell.py resolve_images): no copy
-                    imaged = np.asarray(recv_rows, dtype=np.int32)
-                    imaged = imaged[root[imaged] >= particles.owned_count]
-                    if len(imaged):
-                        copies.append(imaged)
-                    continue
+                dest, rows, source, recv_rows = link
                 # rows of one entry travel one way (down, then up, per axis): tag = that way
                 tag = len(links)
                 index = wp.array(np.asarray(rows, dtype=np.int32), dtype=wp.int32,
                                  device=device)
                 first = int(recv_rows[0]) if len(recv_rows) else 0
-                send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
-                             for _ in range(2))
-                recv = wp.zeros((len(recv_rows), 9), dtype=Real, device=device)
+                ready = None
+                if shared:
+                    send = buffers(mine, offset, len(rows))
+                    theirs = self.cart.sendrecv(offset, dest=dest, sendtag=tag, source=source,
+                                                recvtag=tag)
+                    offset += 18 * len(rows)
+                    recv = ()
+                    if source >= 0:
+                        segment = self._segment_of(source)
+                        ready = segment[:HEADER].view(np.int64)
+                        recv = buffers(segment, theirs, len(recv_rows))
+                else:
+                    send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
+                                 for _ in range(2))
+                    recv = (wp.zeros((len(recv_rows), 9), dtype=Real, device=device),)
                 pack = tuple(wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
                                        outputs=[buffer], device=device, record_cmd=True)
                              for buffer in send)
-                unpack = wp.launch(unpack_halo, dim=len(recv_rows), inputs=[recv, first],
-                                   outputs=forward, device=device, record_cmd=True)
+                unpack = tuple(wp.launch(unpack_halo, dim=len(recv_rows), inputs=[buffer, first],
+                                         outputs=forward, device=device, record_cmd=True)
+                               for buffer in recv)
                 links.append(HaloLink(
                     dest=dest, source=source, tag=tag, pack=pack if len(rows) else None,
                     send=send, index=index, unpack=unpack if len(recv_rows) else None,
-                    recv=recv, send_host=tuple(buffer.numpy() for buffer in send),
-                    recv_host=recv.numpy()))
+                    recv=recv, send_host=() if shared else tuple(b.numpy() for b in send),
+                    recv_host=None if shared else recv[0].numpy(), ready=ready))
             if links:
                 stage(links)
         stage([])
@@ -390,25 +481,48 @@ class Domain:
 
     def refresh_ghosts(self, particles: Particles) -> None:
         """Copy the FORWARD fields of every ghost from its owner (same order as the build): per
-        axis, pack kernels, both directions' messages (9 floats per row) in flight together,
-        then unpack kernels; the next axis forwards what this one received. The ghosts a rank
+        axis, pack kernels, both directions' rows (9 floats each) on their way together, then
+        unpack kernels; the next axis forwards what this one received. The ghosts a rank
         sends itself are copied row to row, no message (the same values arrive), in one
         launch per run of axes without messages; those that image an owned sphere are not
         copied at all (the contact kernels read that sphere's row).
 
-        A refresh waits for its receives only. Its sends complete later: a send completes
-        once the other rank has taken the message, so waiting for it would also wait for
-        that rank to reach its receive. Each link packs into its two send buffers in turn,
-        and the send from a buffer is complete before the buffer is packed again: that rank
-        took the message before it sent the one this rank received in between."""
+        Each link packs into its two send buffers in turn (refresh n into buffer n mod 2).
+        With all ranks on one node (the CPU), the buffers lie in a shared window: a rank
+        packs, then sets its stage counter to n; the other rank waits for that counter and
+        unpacks straight from the buffer. A buffer is packed again two refreshes later,
+        after the other rank has sent its next rows, which it does only after it unpacked
+        this one. Otherwise the rows go as messages: a refresh waits for its receives only,
+        and a send completes before its buffer is packed again (waiting for it at once would
+        also wait for the other rank to reach its receive)."""
         if self._refresh_plan is None:
             self._refresh_plan = self._record_refresh(particles)
-        turn = self._refreshes % 2
         self._refreshes += 1
+        refresh = self._refreshes
+        turn = refresh % 2
+        window = self._window if self._ready.size else None
+        stage_number = 0
         for stage in self._refresh_plan:
             if stage.copy is not None:
                 stage.copy.launch()
             messages = stage.links
+            if not messages:
+                continue
+            if window is not None:
+                for link in messages:
+                    if link.pack is not None:
+                        link.pack[turn].launch()
+                window.Sync()
+                self._ready[stage_number] = refresh
+                window.Sync()
+                for link in messages:
+                    if link.unpack is not None:
+                        while link.ready[stage_number] < refresh:
+                            window.Sync()
+                        window.Sync()
+                        link.unpack[turn].launch()
+                stage_number += 1
+                continue
             requests = [self.cart.Irecv(link.recv_host, source=link.source, tag=link.tag)
                         for link in messages if link.source >= 0]
             for link in messages:
@@ -423,5 +537,5 @@ class Domain:
             MPI.Request.Waitall(requests)
             for link in messages:
                 if link.unpack is not None:
-                    write_back(link.recv, link.recv_host)
-                    link.unpack.launch()
+                    write_back(link.recv[0], link.recv_host)
+                    link.unpack[0].launch()
