@@ -122,6 +122,9 @@ class Domain:
         self._refreshes = 0
         """Refreshes so far (which of the two send buffers a refresh packs)."""
         self._node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+        self.shared_window = True
+        """Whether the ghost refresh may go through a shared window (False: always messages;
+        read when the refresh plan is made after each build)."""
         self._window = None
         """The ranks' shared window for the ghost refresh (all ranks on one node, CPU)."""
         self._window_doubles = 0
@@ -141,7 +144,8 @@ class Domain:
     def _shares_memory(self, device) -> bool:
         """Whether the ghost refresh goes through a shared window: every rank on this node,
         several ranks, on the CPU (collective answer: the same on every rank)."""
-        local = wp.get_device(device).is_cpu and self._node.size == self.comm.size
+        local = (self.shared_window and wp.get_device(device).is_cpu
+                 and self._node.size == self.comm.size)
         return self.comm.size > 1 and self.comm.allreduce(local, op=MPI.LAND)
 
     def _free_window(self) -> None:

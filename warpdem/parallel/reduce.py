@@ -3,8 +3,9 @@
 - ``exact_sum``: int64 fixed-point values (as the contact kernel writes for the walls) summed
   with an integer Allreduce; integer addition is associative, so every rank and every rank
   count gets the same bits.
-- ``rounded_sum``: float values of owned particles summed exactly (allgather, then a correctly
-  rounded math.fsum, whose result does not depend on the order of the values); used for
+- ``rounded_sum``: float values of owned particles summed exactly (a correctly rounded
+  math.fsum, whose result does not depend on the order of the values; with several ranks each
+  column is summed on one rank, which receives every rank's values of it); used for
   diagnostics at record intervals (unbalanced force, kinetic energy, ...).
 """
 
@@ -39,10 +40,15 @@ def rounded_sum(comm: MPI.Comm, columns: np.ndarray) -> np.ndarray:
     values [k] (math.fsum), so the same bits in any order and on any decomposition."""
     columns = np.asarray(columns, dtype=np.float64)
     columns = columns.reshape(len(columns), columns.shape[1] if columns.ndim > 1 else 1)
-    if comm.size > 1:
-        columns = np.concatenate(comm.allgather(columns))
     # over Python floats: fsum over a numpy column would box each value as a numpy scalar
-    return np.array([math.fsum(column) for column in columns.T.tolist()])
+    if comm.size == 1:
+        return np.array([math.fsum(column) for column in columns.T.tolist()])
+    # column j is summed on rank j mod P, over every rank's rows of it, then shared
+    size, count = comm.size, columns.shape[1]
+    parts = comm.alltoall([np.ascontiguousarray(columns[:, rank::size]) for rank in range(size)])
+    mine = [math.fsum(column) for column in np.concatenate(parts).T.tolist()]
+    sums = comm.allgather(mine)
+    return np.array([sums[j % size][j // size] for j in range(count)])
 
 
 def max_all(comm: MPI.Comm, value: float) -> float:
