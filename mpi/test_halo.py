@@ -27,7 +27,8 @@ def compressed_sample(comm, shared_window: bool):
 
 def test_messages_give_the_shared_window_s_bits():
     """The same positions and velocities, bit for bit, whichever way the ghosts travel; with
-    several ranks on one node the first run used the window and the second none."""
+    several ranks on one node the first run used the window (forced, also with more ranks
+    than cores) and the second none."""
     comm = MPI.COMM_WORLD
     runs = []
     for shared in (True, False):

@@ -27,6 +27,7 @@ a subdomain narrower than W (too many ranks for the sample), or a periodic cell 
 ``DecompositionError`` raised on every rank at the same rebuild.
 """
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +44,8 @@ EXCHANGE_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.EXCHAN
 BORDER_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.BORDER]
 FORWARD_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.FORWARD]
 assert FORWARD_FIELDS == ["position", "velocity", "angular_velocity"], "halo kernels pack these"
+SPIN_POLLS = 1000
+"""Polls of a counter in the shared window before each further poll yields the core."""
 HEADER = 8
 """float64 slots before the buffers in each rank's part of the shared window: its stage
 counters (int64; a refresh has at most three stages with messages)."""
@@ -122,9 +125,14 @@ class Domain:
         self._refreshes = 0
         """Refreshes so far (which of the two send buffers a refresh packs)."""
         self._node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-        self.shared_window = True
-        """Whether the ghost refresh may go through a shared window (False: always messages;
-        read when the refresh plan is made after each build)."""
+        cores = set().union(*self._node.allgather(os.sched_getaffinity(0)))
+        self._own_cores = self._node.size <= len(cores)
+        """Whether this node's ranks may each run on a core of their own."""
+        self.shared_window: bool | None = None
+        """The ghost refresh through a shared window: None (automatic) when all ranks are on
+        one node, each with a core of its own (a rank waiting for another polls); True
+        whenever they are on one node; False never (messages). Read when the refresh plan is
+        made after each build."""
         self._window = None
         """The ranks' shared window for the ghost refresh (all ranks on one node, CPU)."""
         self._window_doubles = 0
@@ -142,9 +150,10 @@ class Domain:
         self.cart.Free()
 
     def _shares_memory(self, device) -> bool:
-        """Whether the ghost refresh goes through a shared window: every rank on this node,
-        several ranks, on the CPU (collective answer: the same on every rank)."""
-        local = (self.shared_window and wp.get_device(device).is_cpu
+        """Whether the ghost refresh goes through a shared window: several ranks, all on this
+        node, on the CPU, as ``shared_window`` says (collective: the same on every rank)."""
+        wanted = self._own_cores if self.shared_window is None else self.shared_window
+        local = (wanted and wp.get_device(device).is_cpu
                  and self._node.size == self.comm.size)
         return self.comm.size > 1 and self.comm.allreduce(local, op=MPI.LAND)
 
@@ -171,6 +180,18 @@ class Domain:
             self._window.Sync()
             self.comm.Barrier()
         return np.frombuffer(self._window.tomemory(), dtype=np.float64)
+
+    def _wait_for(self, ready: np.ndarray, stage: int, refresh: int) -> None:
+        """Wait until another rank's counter ``ready[stage]`` reaches ``refresh``: polling,
+        and yielding the core after SPIN_POLLS polls, as MPI's own wait does (more ranks than
+        cores would otherwise spin through the time slices the others need)."""
+        polls = 0
+        while ready[stage] < refresh:
+            self._window.Sync()
+            polls += 1
+            if polls > SPIN_POLLS:
+                os.sched_yield()
+        self._window.Sync()
 
     def _segment_of(self, rank: int) -> np.ndarray:
         """The shared window's part of cart rank ``rank``."""
@@ -521,9 +542,7 @@ class Domain:
                 window.Sync()
                 for link in messages:
                     if link.unpack is not None:
-                        while link.ready[stage_number] < refresh:
-                            window.Sync()
-                        window.Sync()
+                        self._wait_for(link.ready, stage_number, refresh)
                         link.unpack[turn].launch()
                 stage_number += 1
                 continue
