@@ -11,7 +11,8 @@ Invariants (docs/design.md, docs/parallel.md):
   corner neighbours arrive without diagonal messages. Send lists are selected before any
   receive of the same axis, so a particle never comes back to its owner.
 - Every step only the FORWARD fields of ghosts are refreshed, along the same send lists in the
-  same order (two Sendrecv per decomposed axis).
+  same order: through a shared-memory window when every rank is on one node with a core of
+  its own, else two messages per decomposed axis (``refresh_ghosts``).
 
 Periodic axes (a periodic cell, warpdem/cell.py): the Cartesian communicator is periodic
 there, so the first and last slabs are neighbours (one rank alone is its own neighbour: its
@@ -20,8 +21,8 @@ unwrapped and ownership, migration and the halo use the image position x + k L o
 a ghost sent across a periodic face carries k +- 1 on that axis. Every owned row's k is set
 afresh from its position at each migration.
 
-Cost per step: 2 messages per decomposed axis, 9 floats per ghost (none on a periodic axis a
-rank does not share: a copy of 9 floats per image). Failure modes:
+Cost per step: 9 floats per ghost, through the window or in 2 messages per decomposed axis
+(none on a periodic axis a rank does not share: a copy of 9 floats per image). Failure modes:
 a subdomain narrower than W (too many ranks for the sample), or a periodic cell shorter than
 2 W (a sphere would meet two images of one neighbour), is a ConfigError-like
 ``DecompositionError`` raised on every rank at the same rebuild.
@@ -198,7 +199,6 @@ class Domain:
         node_rank = MPI.Group.Translate_ranks(self.cart.group, [rank], self._node.group)[0]
         buffer, _ = self._window.Shared_query(node_rank)
         return np.frombuffer(buffer, dtype=np.float64)
-
 
     def exchanges(self, axis: int) -> bool:
         """Whether ``axis`` has ghosts and migration (decomposed, or periodic)."""
@@ -432,6 +432,7 @@ class Domain:
             else:
                 linked[entry_axis].append((dest, rows, source, recv_rows))
         mine = None
+        self._ready = np.zeros(0, dtype=np.int64)
         if shared:
             sent = [len(link[1]) for axis in axes for link in linked[axis]
                     if isinstance(link, tuple)]
