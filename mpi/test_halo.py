@@ -3,26 +3,7 @@
 import numpy as np
 from mpi4py import MPI
 
-from warpdem.apps.triax import Triaxial
-from warpdem.config import load_config
-from helpers import assert_on_all_ranks
-
-
-def compressed_sample(comm, shared_window: bool):
-    """Tiny sample: 1,000 expansion steps, then 1,000 steps of fast frictional compression,
-    its ghosts refreshed through the shared window or by messages."""
-    test = Triaxial(load_config(preset="tiny"), comm)
-    test.generate()
-    sim = test.sim
-    sim.domain.shared_window = shared_window
-    for _ in range(1000):
-        sim.scale_radii(1.0 + (1e5 - float(np.mean(test.stresses()))) / 1e5 * 1e-3)
-        sim.step()
-    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0, rolling_stiffness=0.6)
-    sim.walls.set_stress((0, 1), 1e5)
-    sim.walls.set_strain_rate(2, 2000.0)
-    sim.step(1000)
-    return sim
+from helpers import assert_on_all_ranks, sheared_tiny_sample
 
 
 def test_messages_give_the_shared_window_s_bits():
@@ -32,7 +13,7 @@ def test_messages_give_the_shared_window_s_bits():
     comm = MPI.COMM_WORLD
     runs = []
     for shared in (True, False):
-        sim = compressed_sample(comm, shared)
+        sim = sheared_tiny_sample(comm, steps=1000, shared_window=shared)
         used = sim.domain._ready.size > 0
         assert_on_all_ranks(comm, used == (shared and comm.size > 1),
                             f"shared_window={shared}: the window was {'' if used else 'not '}used")

@@ -5,7 +5,7 @@ from mpi4py import MPI
 
 from warpdem.apps.triax import Triaxial
 from warpdem.config import load_config
-from helpers import assert_on_all_ranks
+from helpers import assert_on_all_ranks, sheared_tiny_sample
 
 
 def all_pids(comm, sim):
@@ -35,22 +35,6 @@ def test_migration_keeps_each_pid_once():
     assert_on_all_ranks(comm, ghosts > 0, "no ghosts")
 
 
-def sheared_sample(comm):
-    """Tiny sample: 2,000 expansion steps, then 2,000 steps of fast frictional compression."""
-    config = load_config(preset="tiny")
-    test = Triaxial(config, comm)
-    test.generate()
-    sim = test.sim
-    for _ in range(2000):
-        sim.scale_radii(1.0 + (1e5 - float(np.mean(test.stresses()))) / 1e5 * 1e-3)
-        sim.step()
-    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0, rolling_stiffness=0.6)
-    sim.walls.set_stress((0, 1), 1e5)
-    sim.walls.set_strain_rate(2, 2000.0)
-    sim.step(2000)
-    return sim
-
-
 def history_by_pair(sim):
     """{(pid, partner pid): history block} of every touching pair, gathered."""
     nl = sim.neighbor
@@ -71,11 +55,11 @@ def history_by_pair(sim):
 def test_history_of_migrating_particles_is_carried_over():
     """Keep contact history bit-identical to one rank while loaded particles change owner."""
     comm = MPI.COMM_WORLD
-    parallel = sheared_sample(comm)
+    parallel = sheared_tiny_sample(comm)
     moved = comm.allreduce(parallel.domain.migrated_with_history, op=MPI.SUM)
     assert_on_all_ranks(comm, comm.size == 1 or moved > 0,
                         "no particle with history migrated: the test shows nothing")
-    serial = sheared_sample(MPI.COMM_SELF)
+    serial = sheared_tiny_sample(MPI.COMM_SELF)
     a, b = history_by_pair(serial), history_by_pair(parallel)
     assert_on_all_ranks(comm, len(a) > 100, "too few loaded contacts")
     assert_on_all_ranks(comm, a == b, "contact history differs from the one-rank run")

@@ -43,3 +43,24 @@ def assert_on_all_ranks(comm: MPI.Comm, ok: bool, message: str) -> None:
     if not all(oks):
         failed = [i for i, v in enumerate(oks) if not v]
         raise AssertionError(f"{message} (failed on ranks {failed})")
+
+
+def sheared_tiny_sample(comm, steps: int = 2000, shared_window: bool | None = None):
+    """The tiny preset's sample after ``steps`` radius-expansion steps toward 100 kPa, then
+    ``steps`` steps of fast frictional compression (2,000 /s axially, 100 kPa laterally);
+    ``shared_window`` as ``Domain.shared_window`` (warpdem/parallel/domain.py)."""
+    from warpdem.apps.triax import Triaxial
+    from warpdem.config import load_config
+
+    test = Triaxial(load_config(preset="tiny"), comm)
+    test.generate()
+    sim = test.sim
+    sim.domain.shared_window = shared_window
+    for _ in range(steps):
+        sim.scale_radii(1.0 + (1e5 - float(np.mean(test.stresses()))) / 1e5 * 1e-3)
+        sim.step()
+    sim.set_contact(stiffness_ratio=0.1, friction_angle_deg=30.0, rolling_stiffness=0.6)
+    sim.walls.set_stress((0, 1), 1e5)
+    sim.walls.set_strain_rate(2, 2000.0)
+    sim.step(steps)
+    return sim
