@@ -14,7 +14,7 @@ def test_messages_give_the_shared_window_s_bits():
     runs = []
     for shared in (True, False):
         sim = sheared_tiny_sample(comm, steps=1000, shared_window=shared)
-        used = sim.domain._ready.size > 0
+        used = sim.domain.window_in_use
         assert_on_all_ranks(comm, used == (shared and comm.size > 1),
                             f"shared_window={shared}: the window was {'' if used else 'not '}used")
         runs.append(sim.gather(["position", "velocity", "angular_velocity"]))

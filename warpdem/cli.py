@@ -317,16 +317,15 @@ def _check_packing(config):
 
 
 def _warn_oversubscribed(comm) -> None:
-    """Warn (rank 0) when this node runs more ranks than it has cores for this process."""
-    import os
-
+    """Warn (rank 0) when this node runs more ranks than its ranks have cores."""
     from mpi4py import MPI
 
+    from warpdem.parallel.domain import node_cores
+
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-    ranks = node.size
+    ranks, cores = node.size, node_cores(node)
     node.Free()
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    if comm.rank == 0 and cores and ranks > cores:
+    if comm.rank == 0 and ranks > cores:
         log.warning("warning: %d ranks share %d cores on this node: the ranks wait for each "
                     "other at every step, so this runs slower than %d ranks would",
                     ranks, cores, cores)

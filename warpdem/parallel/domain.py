@@ -56,6 +56,16 @@ class DecompositionError(RuntimeError):
     """The sample cannot feed this many ranks (a subdomain is narrower than the halo)."""
 
 
+def node_cores(node: MPI.Comm) -> int:
+    """The CPUs the ranks of a node's communicator ``node`` may run on, together (the union
+    of their affinities; the CPU count where the platform does not report one). Collective."""
+    if hasattr(os, "sched_getaffinity"):
+        mine = os.sched_getaffinity(0)
+    else:
+        mine = set(range(os.cpu_count() or 1))
+    return len(set().union(*node.allgather(mine)))
+
+
 def grid_dims(size: int) -> list[int]:
     """Ranks per axis for ``size`` ranks, longest split on x."""
     return list(MPI.Compute_dims(size, 3))
@@ -126,8 +136,7 @@ class Domain:
         self._refreshes = 0
         """Refreshes so far (which of the two send buffers a refresh packs)."""
         self._node = comm.Split_type(MPI.COMM_TYPE_SHARED)
-        cores = set().union(*self._node.allgather(os.sched_getaffinity(0)))
-        self._own_cores = self._node.size <= len(cores)
+        self._own_cores = self._node.size <= node_cores(self._node)
         """Whether this node's ranks may each run on a core of their own."""
         self.shared_window: bool | None = None
         """The ghost refresh through a shared window: None (automatic) when all ranks are on
@@ -157,6 +166,11 @@ class Domain:
         local = (wanted and wp.get_device(device).is_cpu
                  and self._node.size == self.comm.size)
         return self.comm.size > 1 and self.comm.allreduce(local, op=MPI.LAND)
+
+    @property
+    def window_in_use(self) -> bool:
+        """Whether the refresh plan in use goes through the shared window."""
+        return self._ready.size > 0
 
     def _free_window(self) -> None:
         if self._window is not None:
@@ -514,7 +528,7 @@ class Domain:
         copied at all (the contact kernels read that sphere's row).
 
         Each link packs into its two send buffers in turn (refresh n into buffer n mod 2).
-        With all ranks on one node (the CPU), the buffers lie in a shared window: a rank
+        Through the shared window (``shared_window``), the buffers lie in it: a rank
         packs, then sets its stage counter to n; the other rank waits for that counter and
         unpacks straight from the buffer. A buffer is packed again two refreshes later,
         after the other rank has sent its next rows, which it does only after it unpacked
@@ -526,7 +540,7 @@ class Domain:
         self._refreshes += 1
         refresh = self._refreshes
         turn = refresh % 2
-        window = self._window if self._ready.size else None
+        window = self._window if self.window_in_use else None
         stage_number = 0
         for stage in self._refresh_plan:
             if stage.copy is not None:
