@@ -39,6 +39,7 @@ from warpdem.integrate.kernels import record_integrate, scale_radii
 from warpdem.neighbor.pairs import NeighborList, host_reader, write_back
 from warpdem.parallel.domain import Domain
 from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, rounded_sum
+from warpdem.replay import Replay
 from warpdem.state import Particles
 from warpdem.types import Real, Vec3
 from warpdem.walls.servo import WallServo
@@ -369,13 +370,19 @@ class Simulation:
         self._set_wall_planes()
         walls = [self.wall_planes, Real(self.force_resolution), Real(self.stiffness_resolution)]
         def forces(kernels):
-            return record_force_launches(kernels, self.pair_gather, p, nl, self.params,
-                                         self.cell_constants(), walls, self.wall_sum,
-                                         self.cell_sum)
+            # the sums the launches add to, zeroed first: the cell's or the walls', and the
+            # scatter's force and torque
+            zeroed = [self.cell_sum if self.periodic else self.wall_sum]
+            if not self.pair_gather:
+                zeroed += [p.force, p.torque]
+            return Replay(self.device, zeroed + record_force_launches(
+                kernels, self.pair_gather, p, nl, self.params, self.cell_constants(), walls,
+                self.wall_sum, self.cell_sum))
 
         launches = {"forces": forces(self.kernels),
-                    "integrate": record_integrate(p, self.damping, self._dt, self.status,
-                                                  self.cell_constants(), self.cell_sum)}
+                    "integrate": Replay(self.device, [self.status, record_integrate(
+                        p, self.damping, self._dt, self.status, self.cell_constants(),
+                        self.cell_sum)])}
         if self.periodic:
             launches["forces_stiffness"] = forces(self._stiffness_kernels)
             ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
@@ -430,15 +437,9 @@ class Simulation:
             shear = self._cell_shear_wanted_host
             shear[0] = every_sum or self.cell_shear_stress
             write_back(self._cell_shear_wanted, shear)
-            self.cell_sum.zero_()
         else:
-            self.wall_sum.zero_()
             self._set_wall_planes()
-        if not self.pair_gather:
-            self.particles.force.zero_()
-            self.particles.torque.zero_()
-        for launch in forces:
-            launch.launch()
+        forces.launch()
 
     def _set_wall_sums(self, sums: np.ndarray) -> None:
         self.wall_sums = sums.copy()
@@ -497,9 +498,7 @@ class Simulation:
 
     def integrate(self) -> float:
         """Leapfrog over owned rows; returns this rank's largest displacement since the build."""
-        self.status.zero_()
-        launches = self._record()
-        launches["integrate"].launch()
+        self._record()["integrate"].launch()
         status = self._status_host()
         return math.sqrt(status[0]) if status[1] == 0.0 else math.inf
 
