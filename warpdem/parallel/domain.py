@@ -37,7 +37,7 @@ from mpi4py import MPI
 
 from warpdem.cell import wrap_images, wrapped
 from warpdem.neighbor.pairs import NeighborList, write_back
-from warpdem.parallel.kernels import copy_halo, pack_halo, unpack_halo
+from warpdem.parallel.kernels import copy_halo, record_pack, record_unpack
 from warpdem.state import PARTICLE_FIELDS, Particles, Role, grow_capacity
 from warpdem.types import Real
 
@@ -80,14 +80,14 @@ class HaloLink:
     source: int
     tag: int
     pack: tuple
-    """Recorded pack launches into each of the two send buffers, or None when nothing is
-    sent."""
+    """The pack into each of the two send buffers (Replay, warpdem/replay.py), or None when
+    nothing is sent."""
     send: tuple
     """The two send buffers, used in turn (``Domain.refresh_ghosts``)."""
     index: wp.array
     """Rows packed (kept alive for the recorded launch)."""
     unpack: tuple
-    """Recorded unpack launches, one per receive buffer, or None when nothing is received."""
+    """The unpack of each receive buffer (Replay), or None when nothing is received."""
     recv: tuple
     """Receive buffers: one for messages, or the source's two send buffers in the node's
     shared window."""
@@ -503,15 +503,13 @@ class Domain:
                     send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
                                  for _ in range(2))
                     recv = (wp.zeros((len(recv_rows), 9), dtype=Real, device=device),)
-                pack = tuple(wp.launch(pack_halo, dim=len(rows), inputs=[index, *forward],
-                                       outputs=[buffer], device=device, record_cmd=True)
-                             for buffer in send)
-                unpack = tuple(wp.launch(unpack_halo, dim=len(recv_rows), inputs=[buffer, first],
-                                         outputs=forward, device=device, record_cmd=True)
-                               for buffer in recv)
+                pack = (tuple(record_pack(index, forward, buffer) for buffer in send)
+                        if len(rows) else None)
+                unpack = (tuple(record_unpack(buffer, first, forward) for buffer in recv)
+                          if len(recv_rows) else None)
                 links.append(HaloLink(
-                    dest=dest, source=source, tag=tag, pack=pack if len(rows) else None,
-                    send=send, index=index, unpack=unpack if len(recv_rows) else None,
+                    dest=dest, source=source, tag=tag, pack=pack,
+                    send=send, index=index, unpack=unpack,
                     recv=recv, send_host=() if shared else tuple(b.numpy() for b in send),
                     recv_host=None if shared else recv[0].numpy(), ready=ready))
             if links:

@@ -1,9 +1,13 @@
 """Halo kernels: pack/unpack the FORWARD fields (position, velocity, angular velocity) of a list
 of rows to and from one contiguous float64 buffer of 9 values per row, or copy them row to row
-for ghosts a rank sends to itself."""
+for ghosts a rank sends to itself. On the CPU the pack and the unpack run as native loops of
+plain copies (``record_pack``, ``record_unpack``): a Warp thread per row costs several times the
+copy (docs/performance.md, "Launch overhead")."""
 
 import warp as wp
 
+from warpdem.replay import Replay
+from warpdem.simd import native_snippet, require_contiguous
 from warpdem.types import Real, Vec3
 
 
@@ -61,3 +65,91 @@ def copy_halo(
     position[j] = position[i]
     velocity[j] = velocity[i]
     angular_velocity[j] = angular_velocity[i]
+
+
+
+ROWS_PER_THREAD = wp.constant(1 << 16)
+"""Rows one thread of the native pack or unpack copies (the CPU runs the threads in order)."""
+
+# the FORWARD fields as plain pointers, 3 doubles a row, and the buffer's 9 doubles a row
+_FIELDS = r"""
+    double* fields[3] = {(double*)position.data, (double*)velocity.data,
+                         (double*)angular_velocity.data};
+    double* B = (double*)buffer.data;
+"""
+
+
+@wp.func_native(native_snippet(_FIELDS + r"""
+    const int* R = (const int*)rows.data;
+    for (int q = q0; q < q1; ++q)
+        for (int f = 0; f < 3; ++f) __builtin_memcpy(B + 9 * q + 3 * f, fields[f] + 3 * R[q], 24);
+"""))
+def pack_rows(q0: int, q1: int, rows: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+              velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+              buffer: wp.array2d(dtype=Real)):
+    """``pack_halo`` of buffer rows [q0, q1). Arrays contiguous."""
+    ...
+
+
+@wp.func_native(native_snippet(_FIELDS + r"""
+    for (int q = q0; q < q1; ++q)
+        for (int f = 0; f < 3; ++f)
+            __builtin_memcpy(fields[f] + 3 * (first_row + q), B + 9 * q + 3 * f, 24);
+"""))
+def unpack_rows(q0: int, q1: int, buffer: wp.array2d(dtype=Real), first_row: int,
+                position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
+                angular_velocity: wp.array(dtype=Vec3)):
+    """``unpack_halo`` of buffer rows [q0, q1). Arrays contiguous."""
+    ...
+
+
+@wp.kernel(enable_backward=False)
+def pack_halo_native(rows: wp.array(dtype=wp.int32), count: int, position: wp.array(dtype=Vec3),
+                     velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
+                     buffer: wp.array2d(dtype=Real)):
+    """``pack_halo`` of ``count`` rows in native code, ROWS_PER_THREAD a thread."""
+    q0 = wp.tid() * ROWS_PER_THREAD
+    pack_rows(q0, wp.min(q0 + ROWS_PER_THREAD, count), rows, position, velocity,
+              angular_velocity, buffer)
+
+
+@wp.kernel(enable_backward=False)
+def unpack_halo_native(buffer: wp.array2d(dtype=Real), first_row: int, count: int,
+                       position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
+                       angular_velocity: wp.array(dtype=Vec3)):
+    """``unpack_halo`` of ``count`` rows in native code, ROWS_PER_THREAD a thread."""
+    q0 = wp.tid() * ROWS_PER_THREAD
+    unpack_rows(q0, wp.min(q0 + ROWS_PER_THREAD, count), buffer, first_row, position, velocity,
+                angular_velocity)
+
+
+def record_pack(rows: wp.array, forward: list, buffer: wp.array) -> Replay:
+    """The pack of the FORWARD fields ``forward`` of ``rows`` into ``buffer``: native on the
+    CPU (the same values), ``pack_halo`` elsewhere."""
+    device = buffer.device
+    count = rows.shape[0]
+    if device.is_cpu:
+        require_contiguous([rows, *forward, buffer], "the native pack")
+        launch = wp.launch(pack_halo_native, dim=max(1, -(-count // ROWS_PER_THREAD)),
+                           inputs=[rows, count, *forward], outputs=[buffer], device=device,
+                           record_cmd=True)
+    else:
+        launch = wp.launch(pack_halo, dim=count, inputs=[rows, *forward], outputs=[buffer],
+                           device=device, record_cmd=True)
+    return Replay(device, [launch])
+
+
+def record_unpack(buffer: wp.array, first_row: int, forward: list) -> Replay:
+    """The unpack of ``buffer`` into the FORWARD fields ``forward`` from row ``first_row``:
+    native on the CPU, ``unpack_halo`` elsewhere."""
+    device = buffer.device
+    count = buffer.shape[0]
+    if device.is_cpu:
+        require_contiguous([buffer, *forward], "the native unpack")
+        launch = wp.launch(unpack_halo_native, dim=max(1, -(-count // ROWS_PER_THREAD)),
+                           inputs=[buffer, first_row, count], outputs=forward, device=device,
+                           record_cmd=True)
+    else:
+        launch = wp.launch(unpack_halo, dim=count, inputs=[buffer, first_row], outputs=forward,
+                           device=device, record_cmd=True)
+    return Replay(device, [launch])
