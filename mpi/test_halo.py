@@ -1,4 +1,5 @@
-"""MPI invariant of the ghost refresh: the shared window and the messages give the same bits."""
+"""MPI invariant of the ghost refresh and the step's sums: the shared window and the messages give
+the same bits."""
 
 import numpy as np
 from mpi4py import MPI
@@ -7,9 +8,9 @@ from helpers import assert_on_all_ranks, sheared_tiny_sample
 
 
 def test_messages_give_the_shared_window_s_bits():
-    """The same positions and velocities, bit for bit, whichever way the ghosts travel; with
-    several ranks on one node the first run used the window (forced, also with more ranks
-    than cores) and the second none."""
+    """The same positions, velocities, wall sums and walls, bit for bit, whichever way the
+    ghosts and the step's sums travel; with several ranks on one node the first run used the
+    window for both (forced, also with more ranks than cores) and the second none."""
     comm = MPI.COMM_WORLD
     runs = []
     for shared in (True, False):
@@ -17,7 +18,13 @@ def test_messages_give_the_shared_window_s_bits():
         used = sim.domain.window_in_use
         assert_on_all_ranks(comm, used == (shared and comm.size > 1),
                             f"shared_window={shared}: the window was {'' if used else 'not '}used")
-        runs.append(sim.gather(["position", "velocity", "angular_velocity"]))
+        summed = sim.domain.sums_posted
+        assert_on_all_ranks(comm, (summed > 1000) == used,
+                            f"shared_window={shared}: {summed} step sums through the window")
+        state = sim.gather(["position", "velocity", "angular_velocity"])
+        state |= {"wall sums": sim.wall_sums.copy(), "lower wall": sim.walls.lower.copy(),
+                  "upper wall": sim.walls.upper.copy()}
+        runs.append(state)
     for name in runs[0]:
         same = np.array_equal(runs[0][name].view(np.uint64), runs[1][name].view(np.uint64))
         assert_on_all_ranks(comm, same, f"{name} differs between the window and the messages")

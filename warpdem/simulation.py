@@ -139,6 +139,8 @@ class Simulation:
         self._step_reduced = np.zeros(self._sums + 2, dtype=np.int64)
         self._pending = False
         self._requests: list = []
+        self._sums_in_window = False
+        """Whether the pending step's sums went through the shared window (Domain.post_sums)."""
         self.force_resolution = float(force_scale) * 2.0**-FIXED_POINT_BITS
         self.stiffness_resolution = 0.0
         """Set from the law's typical wall stiffness at the first ``load`` (or ``resume``)."""
@@ -512,7 +514,9 @@ class Simulation:
         own does (rounding is monotonic), so one SUM stands for the MAX. In a cell the
         decision adds the cell's deformation, known only after the sums, so the largest
         displacement itself is reduced (MAX of the int64 bit patterns, which order like
-        non-negative doubles): two reductions. Each is O(log P)."""
+        non-negative doubles): two reductions. Each is O(log P). When the ghost refresh goes
+        through the node's shared window, so do the sums (Domain.post_sums, collect_sums):
+        the same integers, no MPI call."""
         local = self._step_buffer
         n = self._sums
         local[:18] = self._wall_sum_host()
@@ -523,7 +527,11 @@ class Simulation:
             finite = math.isfinite(moved)
             local[n] = not finite
             local[n + 1] = finite and self._exceeds_skin(moved)
-        if self.comm.size > 1:
+        self._sums_in_window = self.comm.size > 1 and self.domain.sums_shared
+        if self._sums_in_window:
+            # one post for both reductions; in a cell its last value is the MAX's
+            self.domain.post_sums(local[:n + 1] if self.periodic else local)
+        elif self.comm.size > 1:
             reduced = self._step_reduced
             if self.periodic:
                 self._requests = [
@@ -544,7 +552,14 @@ class Simulation:
             return
         tick = time.perf_counter()
         waited = 0.0
-        if self._requests:
+        if self._sums_in_window:
+            reduced = self._step_reduced
+            if self.periodic:
+                self.domain.collect_sums(reduced[:self._sums + 1], maxed=1)
+            else:
+                self.domain.collect_sums(reduced)
+            waited = time.perf_counter() - tick
+        elif self._requests:
             MPI.Request.Waitall(self._requests)
             waited = time.perf_counter() - tick
             self._requests = []

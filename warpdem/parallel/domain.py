@@ -47,9 +47,17 @@ FORWARD_FIELDS = [n for n, f in PARTICLE_FIELDS.items() if f.role & Role.FORWARD
 assert FORWARD_FIELDS == ["position", "velocity", "angular_velocity"], "halo kernels pack these"
 SPIN_POLLS = 1000
 """Polls of a counter in the shared window before each further poll yields the core."""
-HEADER = 8
-"""float64 slots before the buffers in each rank's part of the shared window: its stage
-counters (int64; a refresh has at most three stages with messages)."""
+STAGE_COUNTERS = 4
+"""int64 slots for a rank's stage counters in the shared window (a refresh has at most three
+stages with messages)."""
+SUM_COUNTER = STAGE_COUNTERS
+"""The slot of a rank's counter of step sums posted (``post_sums``)."""
+SUM_WIDTH = 32
+"""int64 values in each of a rank's two step-sum buffers in the window."""
+SUM_BUFFERS = (slice(8, 8 + SUM_WIDTH), slice(8 + SUM_WIDTH, 8 + 2 * SUM_WIDTH))
+HEADER = 8 + 2 * SUM_WIDTH
+"""float64 slots before the halo buffers in each rank's part of the shared window: its
+counters and its two step-sum buffers (int64)."""
 
 
 class DecompositionError(RuntimeError):
@@ -147,7 +155,12 @@ class Domain:
         """The ranks' shared window for the ghost refresh (all ranks on one node, CPU)."""
         self._window_doubles = 0
         self._ready = np.zeros(0, dtype=np.int64)
-        """This rank's stage counters in the window: the refresh whose rows it packed."""
+        """This rank's header in the window (empty without it): its stage counters (the
+        refresh whose rows it packed), its sum counter and sum buffers."""
+        self._headers: list[np.ndarray] = []
+        """Every node rank's header in the window, in node rank order (this rank's too)."""
+        self._sums_posted = 0
+        """Step sums this rank has posted through the window so far."""
         self.migrated = 0
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
@@ -178,6 +191,7 @@ class Domain:
             self._window.Free()
             self._window = None
             self._window_doubles = 0
+            self._headers = []
 
     def _segment(self, doubles: int) -> np.ndarray:
         """This rank's part of the shared window, at least ``doubles`` float64 after the
@@ -192,9 +206,52 @@ class Domain:
             self._window_doubles = size
             mine = np.frombuffer(self._window.tomemory(), dtype=np.float64)
             mine[:HEADER].view(np.int64)[:] = 0
+            self._headers = [np.frombuffer(self._window.Shared_query(r)[0], dtype=np.int64,
+                                           count=HEADER) for r in range(self._node.size)]
             self._window.Sync()
             self.comm.Barrier()
         return np.frombuffer(self._window.tomemory(), dtype=np.float64)
+
+    @property
+    def sums_shared(self) -> bool:
+        """Whether the step's sums may go through the shared window (``post_sums``): the
+        refresh plan in use does (the same answer on every rank). After a build, until the
+        next refresh makes the plan (which may allocate the window anew), they may not."""
+        return self._refresh_plan is not None and self.window_in_use
+
+    @property
+    def sums_posted(self) -> int:
+        """Step sums this rank has posted through the window so far."""
+        return self._sums_posted
+
+    def post_sums(self, values: np.ndarray) -> None:
+        """Post this rank's step sums ``values`` (int64, at most SUM_WIDTH) in the window for
+        ``collect_sums``, in the next of its two sum buffers. A buffer is written again two
+        posts later, after this rank has collected the next post of every rank, each made
+        after that rank collected this one."""
+        self._sums_posted += 1
+        self._ready[SUM_BUFFERS[self._sums_posted % 2]][:len(values)] = values
+        self._window.Sync()
+        self._ready[SUM_COUNTER] = self._sums_posted
+        self._window.Sync()
+
+    def collect_sums(self, out: np.ndarray, maxed: int = 0) -> None:
+        """Wait for every rank's last ``post_sums`` and reduce them into ``out``: the integer
+        SUM of each value (two's complement, so any order gives the same bits), except the
+        last ``maxed``, whose MAX is taken. O(P) reads on one node, P at most its cores."""
+        buffer = SUM_BUFFERS[self._sums_posted % 2]
+        count = len(out)
+        summed = count - maxed
+        first = True
+        for header in self._headers:
+            self._wait_for(header, SUM_COUNTER, self._sums_posted)
+            values = header[buffer][:count]
+            if first:
+                out[:] = values
+                first = False
+            else:
+                np.add(out[:summed], values[:summed], out=out[:summed])
+                np.maximum(out[summed:], values[summed:], out=out[summed:])
 
     def _wait_for(self, ready: np.ndarray, stage: int, refresh: int) -> None:
         """Wait until another rank's counter ``ready[stage]`` reaches ``refresh``: polling,
