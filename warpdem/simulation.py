@@ -17,9 +17,10 @@ Steps 4 and 6 share one collective (with walls one non-blocking Allreduce, O(log
 the 18 wall integers and two rank counts that decide a rebuild; in a cell a SUM of its 10
 integers and a MAX of the displacement's bit pattern, ``_start_reduce``), started after the
 integration and
-completed after the next step's ghost refresh (one wait per step for the other ranks). A
-step launches two (gather: three) recorded kernels and reads two small status arrays; it
-allocates nothing.
+completed after the next step's ghost refresh (one wait per step for the other ranks; through
+the node's shared window when the refresh goes that way). A step replays two fixed sequences
+of recorded launches (warpdem/replay.py: the forces with their sums' zeroing, the leapfrog) and
+reads two small status arrays; it allocates nothing.
 """
 
 import dataclasses
@@ -361,8 +362,9 @@ class Simulation:
         self._finish_step()
 
     def _record(self) -> dict:
-        """Recorded launches of the step kernels (argument packing done once, see
-        docs/design.md); re-recorded when an array, a row count or a constant changed."""
+        """The step's launches, recorded (argument conversion done once, docs/design.md) and
+        replayed as sequences (warpdem/replay.py); made again when an array, a row count or a
+        constant changed."""
         p = self.particles
         nl = self.neighbor
         key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version,

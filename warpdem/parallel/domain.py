@@ -54,8 +54,9 @@ SUM_COUNTER = STAGE_COUNTERS
 """The slot of a rank's counter of step sums posted (``post_sums``)."""
 SUM_WIDTH = 32
 """int64 values in each of a rank's two step-sum buffers in the window."""
-SUM_BUFFERS = (slice(8, 8 + SUM_WIDTH), slice(8 + SUM_WIDTH, 8 + 2 * SUM_WIDTH))
-HEADER = 8 + 2 * SUM_WIDTH
+SUM_BUFFERS = (slice(SUM_COUNTER + 1, SUM_COUNTER + 1 + SUM_WIDTH),
+               slice(SUM_COUNTER + 1 + SUM_WIDTH, SUM_COUNTER + 1 + 2 * SUM_WIDTH))
+HEADER = SUM_COUNTER + 1 + 2 * SUM_WIDTH
 """float64 slots before the halo buffers in each rank's part of the shared window: its
 counters and its two step-sum buffers (int64)."""
 
@@ -251,7 +252,8 @@ class Domain:
                 first = False
             else:
                 np.add(out[:summed], values[:summed], out=out[:summed])
-                np.maximum(out[summed:], values[summed:], out=out[summed:])
+                if maxed:
+                    np.maximum(out[summed:], values[summed:], out=out[summed:])
 
     def _wait_for(self, ready: np.ndarray, stage: int, refresh: int) -> None:
         """Wait until another rank's counter ``ready[stage]`` reaches ``refresh``: polling,
