@@ -302,8 +302,8 @@ def test_native_walk_gives_the_warp_walk_bits(material):
     for block in range(30):
         for sim in sims:
             sim.step(10)
-        assert native._record()["forces"][0].kernel is native.kernels.scatter_native
-        assert warp._record()["forces"][0].kernel is warp.kernels.scatter
+        assert native._record()["forces"].launches[0].kernel is native.kernels.scatter_native
+        assert warp._record()["forces"].launches[0].kernel is warp.kernels.scatter
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (getattr(sim.particles, name).numpy() for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
@@ -341,8 +341,8 @@ def test_native_wall_pass_gives_the_warp_wall_pass_bits():
     for block in range(20):
         for sim in sims:
             sim.step(10)
-        assert native._record()["forces"][-1].kernel is native.kernels.scatter_walls_native
-        assert warp._record()["forces"][-1].kernel is warp.kernels.scatter_walls
+        assert native._record()["forces"].launches[-1].kernel is native.kernels.scatter_walls_native
+        assert warp._record()["forces"].launches[-1].kernel is warp.kernels.scatter_walls
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (getattr(sim.particles, name).numpy() for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)

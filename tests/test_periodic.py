@@ -230,11 +230,11 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
     for block in range(20):
         for sim in sims:
             sim.step(10)
-        launches = [sim._record()["forces_stiffness"][0].kernel for sim in sims]
+        launches = [sim._record()["forces_stiffness"].launches[0].kernel for sim in sims]
         assert launches == [native._stiffness_kernels.scatter_native,
                             warp._stiffness_kernels.scatter_rows]
-        assert native._record()["forces"][0].kernel is native.kernels.scatter_native
-        assert warp._record()["forces"][0].kernel is warp.kernels.scatter
+        assert native._record()["forces"].launches[0].kernel is native.kernels.scatter_native
+        assert warp._record()["forces"].launches[0].kernel is warp.kernels.scatter
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (sim.owned(name) for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)

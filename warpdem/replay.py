@@ -26,6 +26,11 @@ class Replay:
                 self._run()
             self.graph = capture.graph
 
+    @property
+    def launches(self) -> list:
+        """The recorded launches among the operations, in order."""
+        return [op for op in self.operations if not isinstance(op, wp.array)]
+
     def _run(self) -> None:
         for operation in self.operations:
             if isinstance(operation, wp.array):
