@@ -255,12 +255,13 @@ class Domain:
                 if maxed:
                     np.maximum(out[summed:], values[summed:], out=out[summed:])
 
-    def _wait_for(self, ready: np.ndarray, stage: int, refresh: int) -> None:
-        """Wait until another rank's counter ``ready[stage]`` reaches ``refresh``: polling,
-        and yielding the core after SPIN_POLLS polls, as MPI's own wait does (more ranks than
-        cores would otherwise spin through the time slices the others need)."""
+    def _wait_for(self, counters: np.ndarray, slot: int, number: int) -> None:
+        """Wait until another rank's counter ``counters[slot]`` (a stage's refresh, or its sums
+        posted) reaches ``number``: polling, and yielding the core after SPIN_POLLS polls, as
+        MPI's own wait does (more ranks than cores would otherwise spin through the time
+        slices the others need)."""
         polls = 0
-        while ready[stage] < refresh:
+        while counters[slot] < number:
             self._window.Sync()
             polls += 1
             if polls > SPIN_POLLS:
