@@ -159,7 +159,8 @@ class Domain:
         """This rank's header in the window (empty without it): its stage counters (the
         refresh whose rows it packed), its sum counter and sum buffers."""
         self._headers: list[np.ndarray] = []
-        """Every node rank's header in the window, in node rank order (this rank's too)."""
+        """Every rank's header in the window, by cart rank (this rank's too; all ranks are on
+        the node while the window is in use)."""
         self._sums_posted = 0
         """Step sums this rank has posted through the window so far."""
         self.migrated = 0
@@ -207,8 +208,8 @@ class Domain:
             self._window_doubles = size
             mine = np.frombuffer(self._window.tomemory(), dtype=np.float64)
             mine[:HEADER].view(np.int64)[:] = 0
-            self._headers = [np.frombuffer(self._window.Shared_query(r)[0], dtype=np.int64,
-                                           count=HEADER) for r in range(self._node.size)]
+            self._headers = [self._segment_of(rank)[:HEADER].view(np.int64)
+                             for rank in range(self.cart.size)]
             self._window.Sync()
             self.comm.Barrier()
         return np.frombuffer(self._window.tomemory(), dtype=np.float64)
@@ -557,7 +558,7 @@ class Domain:
                     recv = ()
                     if source >= 0:
                         segment = self._segment_of(source)
-                        ready = segment[:HEADER].view(np.int64)
+                        ready = self._headers[source]
                         recv = buffers(segment, theirs, len(recv_rows))
                 else:
                     send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)

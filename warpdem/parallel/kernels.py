@@ -67,7 +67,6 @@ def copy_halo(
     angular_velocity[j] = angular_velocity[i]
 
 
-
 ROWS_PER_THREAD = wp.constant(1 << 16)
 """Rows one thread of the native pack or unpack copies (the CPU runs the threads in order)."""
 
