@@ -95,6 +95,32 @@ def test_history_follows_partner_when_slots_shift():
     assert np.abs(sim.neighbor.history("shear")[0, 0]).max() == 0.0
 
 
+def test_compact_entries_carry_the_padded_rows():
+    """host_entries / set_host_entries (migration's and the ghosts' form) carry the same
+    partners and history as the padded rows of checkpoints, an empty row for row -1."""
+    x, r = random_packing(300, 5, box=0.3e-3)
+    sim = scene(x, r, box=0.4e-3)
+    sim.set_contact(stiffness_ratio=0.2, friction_angle_deg=30.0)
+    sim.rebuild()
+    set_owned(sim, "velocity", np.random.default_rng(6).normal(0.0, 1e-3, x.shape))
+    for _ in range(5):
+        sim.compute_forces()
+    nl = sim.neighbor
+    rows = np.array([7, -1, 0, 299, 7, 150])
+    padded = nl.host_rows(rows)
+    entries = nl.host_entries(rows)
+    assert entries["partner_count"].tolist() == padded["partner_count"].tolist()
+    assert padded["partner_count"][1] == 0 and entries["history"].any()
+    # appended to rows 0..5 as they were, then read back in both forms
+    nl.set_host_entries(entries, 0)
+    again = nl.host_rows(np.arange(len(rows)))
+    for name in ("partner_pid", "history", "partner_count"):
+        np.testing.assert_array_equal(again[name], padded[name])
+    nl.set_host_rows(padded, 0)
+    for name, values in nl.host_entries(np.arange(len(rows))).items():
+        np.testing.assert_array_equal(values, entries[name])
+
+
 def test_pair_forces_are_equal_and_opposite_in_a_dense_packing():
     """Sum all contact forces to zero up to round-off (canonical pair orientation)."""
     x, r = random_packing(400, 9, box=0.4e-3)

@@ -24,7 +24,7 @@ Invariants:
 - The build writes each row's candidates into a per-row scratch of ``slots`` columns first and
   never truncates silently: the build kernel counts past capacity; the host takes the largest
   demand over all ranks, grows every rank's scratch together and redoes the build.
-- Rows edited by migration or ghost creation (``set_host_rows``) get new entries appended; the
+- Rows edited by migration or ghost creation (``set_host_entries``) get new entries appended; the
   next build compacts them.
 
 Cost: one counting sort of all rows into cells, then 27 cells per row (nine runs of three
@@ -380,50 +380,66 @@ class NeighborList:
         values = rows["history"][:, :, self.layout[name]]
         return values[:, :, 0] if values.shape[2] == 1 else values
 
-    def host_rows(self, rows: np.ndarray, width: int | None = None) -> dict[str, np.ndarray]:
-        """Copies of the rows ``rows`` as padded [row, k] arrays of ``width`` (default: the
-        scratch width) columns (CARRIED: partner pids, history blocks), plus their
-        ``partner_count``: the form migration, ghost creation and checkpoints carry. A
-        negative row gives an empty row."""
+    def host_entries(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Copies of the entries of rows ``rows``, row after row (CARRIED: partner pids,
+        history blocks), plus each row's ``partner_count``: the compact form migration and
+        ghost creation carry. A negative row gives an empty row."""
         rows = np.asarray(rows, dtype=np.int64)
         store = self.current
         listed = rows >= 0
         read = np.where(listed, rows, 0)
         count = np.where(listed, store.count.numpy()[read], 0).astype(np.int32)
-        start = store.start.numpy()[read]
-        width = self.slots if width is None else width
-        at, column, entry = entry_index(start, count)
-        out = {}
-        for name in CARRIED:
-            values = getattr(store, name).numpy()
-            padded = np.zeros((len(rows), width) + values.shape[1:], dtype=values.dtype)
-            padded[at, column] = values[entry]
-            out[name] = padded
+        _, _, entry = entry_index(store.start.numpy()[read], count)
+        out = {name: getattr(store, name).numpy()[entry] for name in CARRIED}
         out["partner_count"] = count
         return out
 
+    def host_rows(self, rows: np.ndarray, width: int | None = None) -> dict[str, np.ndarray]:
+        """The entries of ``host_entries`` as padded [row, k] arrays of ``width`` (default:
+        the scratch width) columns, zero past a row's count: the form checkpoints keep."""
+        entries = self.host_entries(rows)
+        count = entries["partner_count"]
+        at, column, _ = entry_index(np.zeros(len(count)), count)
+        width = self.slots if width is None else width
+        out = {"partner_count": count}
+        for name in CARRIED:
+            values = entries[name]
+            padded = np.zeros((len(count), width) + values.shape[1:], dtype=values.dtype)
+            padded[at, column] = values
+            out[name] = padded
+        return out
+
     def set_host_rows(self, data: dict[str, np.ndarray], start: int = 0) -> None:
-        """Give rows [start, start + len) the history of padded rows (as from ``host_rows``):
-        their entries are appended to the current store."""
+        """Give rows [start, start + len) the history of padded rows (as from ``host_rows``)."""
+        count = np.asarray(data["partner_count"], dtype=np.int32)
+        width = data["partner_pid"].shape[1]
+        if width > self.slots:
+            self.reserve(self.capacity, width)
+        at, column, _ = entry_index(np.zeros(len(count)), count)
+        self.set_host_entries({"partner_count": count} |
+                              {name: data[name][at, column] for name in CARRIED}, start)
+
+    def set_host_entries(self, data: dict[str, np.ndarray], start: int = 0) -> None:
+        """Give rows [start, start + len) the entries of ``data`` (as from
+        ``host_entries``): they are appended to the current store."""
         count = np.asarray(data["partner_count"], dtype=np.int32)
         rows = len(count)
         if rows == 0:
             return
-        width = data["partner_pid"].shape[1]
-        if width > self.slots or start + rows > self.capacity:
-            self.reserve(max(self.capacity, start + rows), width)
-        if data["history"].shape[2] != self.history_width:
-            raise ValueError(f"history blocks of {data['history'].shape[2]} values, this "
+        widest = int(count.max())
+        if start + rows > self.capacity or widest > self.slots:
+            self.reserve(max(self.capacity, start + rows), widest)
+        if data["history"].shape[1] != self.history_width:
+            raise ValueError(f"history blocks of {data['history'].shape[1]} values, this "
                              f"contact law keeps {self.history_width}")
         store = self.current
-        at, column, _ = entry_index(np.zeros(rows), count)
         base = store.used
-        added = len(at)
+        added = int(count.sum())
         store.reserve_entries(base + added, keep=True)
         for name in CARRIED:
             array = getattr(store, name)
             host = array.numpy()
-            host[base:base + added] = data[name][at, column]
+            host[base:base + added] = data[name]
             write_back(array, host)
         for name, values in (("start", base + row_offsets(count)), ("count", count)):
             array = getattr(store, name)

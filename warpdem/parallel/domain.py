@@ -355,25 +355,29 @@ class Domain:
                 go_up = np.nonzero(target > mine)[0]
             stay = np.nonzero(target == mine)[0]
             lower_rank, upper_rank = self.neighbours[axis]
-            packets = {}
-            for rows, rank, way in ((go_down, lower_rank, "down"), (go_up, upper_rank, "up")):
-                if len(rows) and rank < 0:
-                    raise RuntimeError("particle left the box")
-                packets[way] = self._pack(particles, neighbor, rows)
+            if (len(go_down) and lower_rank < 0) or (len(go_up) and upper_rank < 0):
+                raise RuntimeError("particle left the box")
+            packets = []
             arrived = []
-            for way, send_rank, recv_rank in (("down", lower_rank, upper_rank),
-                                              ("up", upper_rank, lower_rank)):
-                packet = packets[way] if send_rank >= 0 else None
-                got = self.cart.sendrecv(
-                    packet, dest=send_rank if send_rank >= 0 else MPI.PROC_NULL,
-                    source=recv_rank if recv_rank >= 0 else MPI.PROC_NULL)
-                if got is not None:
-                    arrived.append(got)
+            for rows, send_rank, recv_rank in ((go_down, lower_rank, upper_rank),
+                                               (go_up, upper_rank, lower_rank)):
+                # the counts first: a packet goes only where rows leave (most rebuilds move none)
+                coming = self._sendrecv_count(len(rows), send_rank, recv_rank)
+                packet = self._pack(particles, neighbor, rows) if len(rows) else None
+                if packet is not None or coming:
+                    got = self.cart.sendrecv(
+                        packet, dest=send_rank if packet is not None else MPI.PROC_NULL,
+                        source=recv_rank if coming else MPI.PROC_NULL)
+                    if coming:
+                        arrived.append(got)
+                if packet is not None:
+                    packets.append(packet)
             self.migrated += len(go_down) + len(go_up)
-            for packet in packets.values():
-                if len(packet["pid"]):
-                    loaded = np.abs(packet["history"]).reshape(len(packet["pid"]), -1).max(axis=1)
-                    self.migrated_with_history += int(np.count_nonzero(loaded))
+            for packet in packets:
+                # the rows that carry a non-zero history block
+                row_of = np.repeat(np.arange(len(packet["pid"])), packet["partner_count"])
+                loaded = np.abs(packet["history"]).max(axis=1, initial=0.0) > 0.0
+                self.migrated_with_history += len(np.unique(row_of[loaded]))
             if len(stay) == owned and not any(len(p["pid"]) for p in arrived):
                 continue
             # the rows that stay move up in order, their list entries where they are; the
@@ -394,18 +398,26 @@ class Domain:
             particles.set_rows("image", wrap_images(particles.host("position", owned), lower,
                                                     upper, self.periodic_axes))
 
+    def _sendrecv_count(self, count: int, dest: int, source: int) -> int:
+        """Send ``count`` to ``dest`` and receive the count ``source`` sends (0 from none)."""
+        got = np.zeros(1, dtype=np.int64)
+        self.cart.Sendrecv(np.array([count], dtype=np.int64),
+                           dest=dest if dest >= 0 else MPI.PROC_NULL, recvbuf=got,
+                           source=source if source >= 0 else MPI.PROC_NULL)
+        return int(got[0])
+
     @staticmethod
     def _pack(particles: Particles, neighbor: NeighborList, rows: np.ndarray) -> dict:
         packet = {name: particles.host(name)[rows].copy() for name in EXCHANGE_FIELDS}
-        packet.update(neighbor.host_rows(rows))
+        packet.update(neighbor.host_entries(rows))
         return packet
 
     @staticmethod
     def _unpack(particles: Particles, neighbor: NeighborList, packet: dict, start: int) -> None:
         for name in EXCHANGE_FIELDS:
             particles.set_rows(name, packet[name], start)
-        neighbor.set_host_rows({k: v for k, v in packet.items() if k not in EXCHANGE_FIELDS},
-                               start)
+        neighbor.set_host_entries({k: v for k, v in packet.items()
+                                   if k not in EXCHANGE_FIELDS}, start)
 
     # ---- ghosts ------------------------------------------------------------------------------
 
@@ -448,7 +460,7 @@ class Domain:
                     # an image's history is its sphere's; sent to this rank itself, an image of
                     # an owned sphere lists nothing (it is forwarded from the sphere's row)
                     history_rows = np.where(sphere >= 0, -1 if dest == me else sphere, rows)
-                    packet["slots"] = neighbor.host_rows(history_rows)
+                    packet["slots"] = neighbor.host_entries(history_rows)
                     if crossing[way] and axis in self.periodic_axes:
                         packet["image"][:, axis] += 1 if way == "down" else -1
                 if dest == me:
@@ -466,7 +478,7 @@ class Domain:
                     # the received row q is the sent row rows[q] when the source is this rank
                     images_of = sphere if source == me else np.full(count, -1, dtype=np.int32)
                     particles.set_rows("self_row", images_of, start)
-                    neighbor.set_host_rows(got["slots"], start)
+                    neighbor.set_host_entries(got["slots"], start)
                     particles.ghost_count += count
                 self.send_lists.append((axis, dest, rows, source,
                                         np.arange(start, start + count)))
