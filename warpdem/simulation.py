@@ -340,6 +340,12 @@ class Simulation:
         self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max, positions)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
+        if not self._pending:
+            # what each build makes anew, made here so that it counts as the rebuild's cost
+            # (bench --profile): the ghost refresh's plan and the step's recorded launches
+            if self.domain.send_lists:
+                self.domain.plan_refresh(p)
+            self._record()
         self.timers["neighbor"] += time.perf_counter() - tick
 
     def scale_radii(self, factor: float) -> None:

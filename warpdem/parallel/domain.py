@@ -217,8 +217,8 @@ class Domain:
     @property
     def sums_shared(self) -> bool:
         """Whether the step's sums may go through the shared window (``post_sums``): the
-        refresh plan in use does (the same answer on every rank). After a build, until the
-        next refresh makes the plan (which may allocate the window anew), they may not."""
+        refresh plan in use does (the same answer on every rank). After a build, until
+        ``plan_refresh`` makes the plan (which may allocate the window anew), they may not."""
         return self._refresh_plan is not None and self.window_in_use
 
     @property
@@ -590,6 +590,13 @@ class Domain:
         stage([])
         return stages
 
+    def plan_refresh(self, particles: Particles) -> None:
+        """Make the refresh plan of the ghosts of the last build, unless made (collective:
+        it may allocate the shared window anew, so never while step sums are posted and not
+        collected)."""
+        if self._refresh_plan is None:
+            self._refresh_plan = self._record_refresh(particles)
+
     def refresh_ghosts(self, particles: Particles) -> None:
         """Copy the FORWARD fields of every ghost from its owner (same order as the build): per
         axis, pack kernels, both directions' rows (9 floats each) on their way together, then
@@ -606,8 +613,7 @@ class Domain:
         this one. Otherwise the rows go as messages: a refresh waits for its receives only,
         and a send completes before its buffer is packed again (waiting for it at once would
         also wait for the other rank to reach its receive)."""
-        if self._refresh_plan is None:
-            self._refresh_plan = self._record_refresh(particles)
+        self.plan_refresh(particles)
         self._refreshes += 1
         refresh = self._refreshes
         turn = refresh % 2
