@@ -1,7 +1,8 @@
 """The DEM step of one rank: neighbour list, contact and wall forces, integration, walls.
 
 One step (every rank, in lock-step):
-1. rebuild if flagged: migrate, rebuild ghosts, rebuild the Verlet list (history by pid);
+1. rebuild if flagged: migrate, rebuild ghosts, rebuild the Verlet list (history by pid),
+   then make the ghost refresh's plan and record the step's launches for the new rows;
 2. refresh ghosts (FORWARD fields);
 3. contact + wall kernel over the rows -> force, torque, int64 wall sums (one scatter kernel,
    or a pair kernel and a per-particle gather, see warpdem.contact.kernels);
@@ -198,8 +199,9 @@ class Simulation:
         self._launches: tuple | None = None
         self.timers = {"neighbor": 0.0, "halo": 0.0, "forces": 0.0, "integrate": 0.0,
                        "walls": 0.0, "wait": 0.0}
-        """Seconds per stage of the step; "wait" is the time spent completing the step's
-        collective (waiting for the other ranks), "walls" the rest of its completion."""
+        """Seconds per stage of the step; "wait" is the time spent waiting for the other
+        ranks (for their ghost rows in the halo refresh, and to complete the step's
+        collective), "halo" the rest of the refresh, "walls" the rest of the completion."""
 
     @classmethod
     def for_config(cls, config, comm: MPI.Comm, servo: WallServo, radius_mean: float,
@@ -627,11 +629,14 @@ class Simulation:
             # lists may be stale, so rebuild before refreshing
             self.rebuild()
         tick = time.perf_counter()
+        waited = self.domain.ghost_wait
         if self.domain.send_lists:
             # ghosts of the rows integrated last step; overlaps the pending collective
             self.domain.refresh_ghosts(self.particles)
         t1 = time.perf_counter()
-        timers["halo"] += t1 - tick
+        waited = self.domain.ghost_wait - waited
+        timers["halo"] += t1 - tick - waited
+        timers["wait"] += waited
         self._finish_step()
         if self.needs_rebuild:
             # flagged by the step just completed; the refresh above was then redundant

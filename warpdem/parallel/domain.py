@@ -29,6 +29,7 @@ a subdomain narrower than W (too many ranks for the sample), or a periodic cell 
 """
 
 import os
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,6 +168,9 @@ class Domain:
         """Particles this rank has sent to another owner so far."""
         self.migrated_with_history = 0
         """Of those, particles that carried non-zero contact history."""
+        self.ghost_wait = 0.0
+        """Seconds the ghost refreshes so far spent waiting for other ranks' rows (and, with
+        messages, for this rank's sends to complete)."""
 
     def close(self) -> None:
         self._complete_sends()
@@ -634,7 +638,9 @@ class Domain:
                 window.Sync()
                 for link in messages:
                     if link.unpack is not None:
+                        tick = time.perf_counter()
                         self._wait_for(link.ready, stage_number, refresh)
+                        self.ghost_wait += time.perf_counter() - tick
                         link.unpack[turn].launch()
                 stage_number += 1
                 continue
@@ -642,14 +648,18 @@ class Domain:
                         for link in messages if link.source >= 0]
             for link in messages:
                 if link.sending[turn] is not None:
+                    tick = time.perf_counter()
                     link.sending[turn].Wait()
+                    self.ghost_wait += time.perf_counter() - tick
                 if link.pack is not None:
                     link.pack[turn].launch()
                 if link.dest >= 0:
                     buffer = link.send[turn]
                     host = link.send_host[turn] if buffer.device.is_cpu else buffer.numpy()
                     link.sending[turn] = self.cart.Isend(host, dest=link.dest, tag=link.tag)
+            tick = time.perf_counter()
             MPI.Request.Waitall(requests)
+            self.ghost_wait += time.perf_counter() - tick
             for link in messages:
                 if link.unpack is not None:
                     write_back(link.recv[0], link.recv_host)
