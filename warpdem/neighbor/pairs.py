@@ -380,41 +380,43 @@ class NeighborList:
         values = rows["history"][:, :, self.layout[name]]
         return values[:, :, 0] if values.shape[2] == 1 else values
 
-    def host_entries(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """Copies of the entries of rows ``rows``, row after row (CARRIED: partner pids,
-        history blocks), plus each row's ``partner_count``: the compact form migration and
-        ghost creation carry. A negative row gives an empty row."""
+    def _entries_of(self, rows: np.ndarray):
+        """Each of ``rows``'s entry count (0 for a negative row) and ``entry_index`` of its
+        entries in the current store."""
         rows = np.asarray(rows, dtype=np.int64)
         store = self.current
         listed = rows >= 0
         read = np.where(listed, rows, 0)
         count = np.where(listed, store.count.numpy()[read], 0).astype(np.int32)
-        _, _, entry = entry_index(store.start.numpy()[read], count)
-        out = {name: getattr(store, name).numpy()[entry] for name in CARRIED}
+        return count, entry_index(store.start.numpy()[read], count)
+
+    def host_entries(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Copies of the entries of rows ``rows``, row after row (CARRIED: partner pids,
+        history blocks), plus each row's ``partner_count``: the compact form migration and
+        ghost creation carry. A negative row gives an empty row."""
+        count, (_, _, entry) = self._entries_of(rows)
+        out = {name: getattr(self.current, name).numpy()[entry] for name in CARRIED}
         out["partner_count"] = count
         return out
 
     def host_rows(self, rows: np.ndarray, width: int | None = None) -> dict[str, np.ndarray]:
         """The entries of ``host_entries`` as padded [row, k] arrays of ``width`` (default:
         the scratch width) columns, zero past a row's count: the form checkpoints keep."""
-        entries = self.host_entries(rows)
-        count = entries["partner_count"]
-        at, column, _ = entry_index(np.zeros(len(count)), count)
+        count, (at, column, entry) = self._entries_of(rows)
         width = self.slots if width is None else width
         out = {"partner_count": count}
         for name in CARRIED:
-            values = entries[name]
+            values = getattr(self.current, name).numpy()
             padded = np.zeros((len(count), width) + values.shape[1:], dtype=values.dtype)
-            padded[at, column] = values
+            padded[at, column] = values[entry]
             out[name] = padded
         return out
 
     def set_host_rows(self, data: dict[str, np.ndarray], start: int = 0) -> None:
-        """Give rows [start, start + len) the history of padded rows (as from ``host_rows``)."""
+        """Give rows [start, start + len) the history of padded rows (as from ``host_rows``;
+        the caller reserves the padded width if it wants the scratch that wide, as
+        ``Simulation.load`` does)."""
         count = np.asarray(data["partner_count"], dtype=np.int32)
-        width = data["partner_pid"].shape[1]
-        if width > self.slots:
-            self.reserve(self.capacity, width)
         at, column, _ = entry_index(np.zeros(len(count)), count)
         self.set_host_entries({"partner_count": count} |
                               {name: data[name][at, column] for name in CARRIED}, start)
