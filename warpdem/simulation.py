@@ -375,8 +375,10 @@ class Simulation:
         constant changed."""
         p = self.particles
         nl = self.neighbor
-        key = (p.version, p.owned_count, p.total_count, nl.version, self._constants_version,
-               self.cell_stress_resolution, self.cell_stiffness_resolution)
+        # the leapfrog reads the owned rows only, so a build that keeps them keeps its Replay
+        own_key = (p.version, p.owned_count, self._constants_version,
+                   self.cell_stress_resolution, self.cell_stiffness_resolution)
+        key = own_key + (p.total_count, nl.version)
         if self._launches is not None and self._launches[0] == key:
             return self._launches[1]
         self._set_wall_planes()
@@ -391,10 +393,12 @@ class Simulation:
                 kernels, self.pair_gather, p, nl, self.params, self.cell_constants(), walls,
                 self.wall_sum, self.cell_sum))
 
-        launches = {"forces": forces(self.kernels),
-                    "integrate": Replay(self.device, [self.status, record_integrate(
-                        p, self.damping, self._dt, self.status, self.cell_constants(),
-                        self.cell_sum)])}
+        if self._launches is not None and self._launches[0][:len(own_key)] == own_key:
+            integrate = self._launches[1]["integrate"]
+        else:
+            integrate = Replay(self.device, [self.status, record_integrate(
+                p, self.damping, self._dt, self.status, self.cell_constants(), self.cell_sum)])
+        launches = {"forces": forces(self.kernels), "integrate": integrate}
         if self.periodic:
             launches["forces_stiffness"] = forces(self._stiffness_kernels)
             ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
