@@ -51,6 +51,11 @@ class AxisControl(enum.IntEnum):
 SERVOED = (AxisControl.STRESS, AxisControl.MEAN_STRESS, AxisControl.B_VALUE)
 """Controls moved by the stress servo."""
 
+# the members ``advance`` compares with at every step, as module names (an enum member's
+# lookup through its class costs about 0.1 us)
+_STRAIN_RATE, _VOLUME = AxisControl.STRAIN_RATE, AxisControl.VOLUME
+_MEAN_STRESS, _B_VALUE = AxisControl.MEAN_STRESS, AxisControl.B_VALUE
+
 
 class WallServo:
     """Positions and motion of the six walls.
@@ -157,24 +162,27 @@ class WallServo:
     def advance(self, wall_force: np.ndarray, wall_stiffness: np.ndarray, dt: float) -> None:
         """Move the walls by one step from the forces [N] and stiffnesses [N/m] of this step.
 
-        (Arithmetic on Python floats, read from the arrays once and written back once: the
-        same IEEE operations as numpy's on these few numbers, at a fraction of numpy's
-        per-call and per-index cost, which a step pays every time. The exponential stays
-        numpy's, so its last bit cannot differ from the one earlier runs used.)"""
+        (Arithmetic on Python floats, read from the arrays once and written back once, with
+        the three axes and the clamp written out: the same IEEE operations as numpy's on these
+        few numbers, at a fraction of numpy's per-call and per-index cost and of a loop's or a
+        comprehension's, which a step pays every time (docs/performance.md). The exponential
+        stays numpy's, so its last bit cannot differ from the one earlier runs used.)"""
         lower, upper = self.lower.tolist(), self.upper.tolist()
-        lx, ly, lz = lengths = [hi - lo for hi, lo in zip(upper, lower)]
+        lx, ly, lz = lengths = [upper[0] - lower[0], upper[1] - lower[1], upper[2] - lower[2]]
         areas = (ly * lz, lx * lz, lx * ly)
         force = wall_force.tolist()
         stiffness = wall_stiffness.tolist()
         previous = self.previous.tolist()
         step_limit = self.max_velocity * dt
+        keep = 1.0 - self.stress_damping
+        memory = self.memory
         inward = [0.0] * 6
         control = self.control
-        if AxisControl.MEAN_STRESS in control or AxisControl.B_VALUE in control:
+        if _MEAN_STRESS in control or _B_VALUE in control:
             self.coupled_goals(self.axis_stresses(wall_force))
         volume_axes = []
         for axis, mode in enumerate(control):
-            if mode == AxisControl.STRAIN_RATE:
+            if mode == _STRAIN_RATE:
                 rate = float(self.current_rate[axis])
                 ramp = float(self.ramp_steps[axis])
                 if ramp > 0:
@@ -191,10 +199,13 @@ class WallServo:
                         delta = error / stiffness[w]
                     else:
                         delta = float(np.sign(error)) * step_limit
-                    delta = min(max(delta, -step_limit), step_limit)
-                    inward[w] = previous[w] = ((1.0 - self.stress_damping) * delta
-                                               + self.memory * previous[w])
-            elif mode == AxisControl.VOLUME:
+                    # min(max(delta, -step_limit), step_limit), NaN kept as they keep it
+                    if delta < -step_limit:
+                        delta = -step_limit
+                    if step_limit < delta:
+                        delta = step_limit
+                    inward[w] = previous[w] = keep * delta + memory * previous[w]
+            elif mode == _VOLUME:
                 volume_axes.append(axis)
         if volume_axes:
             moved = [lengths[a] - inward[2 * a] - inward[2 * a + 1] for a in range(3)]
@@ -204,8 +215,8 @@ class WallServo:
             for a in volume_axes:
                 inward[2 * a] = inward[2 * a + 1] = float(0.5 * lengths[a] * (1.0 - scale))
         self.previous[:] = previous
-        self.lower[:] = [lo + step for lo, step in zip(lower, inward[0::2])]
-        self.upper[:] = [hi - step for hi, step in zip(upper, inward[1::2])]
+        self.lower[:] = [lower[0] + inward[0], lower[1] + inward[2], lower[2] + inward[4]]
+        self.upper[:] = [upper[0] - inward[1], upper[1] - inward[3], upper[2] - inward[5]]
 
     @classmethod
     def from_state(cls, state: dict, stress_damping: float, memory: float,
