@@ -136,6 +136,35 @@ def test_mean_stress_and_b_value_goals():
     assert servo.goal[1] == pytest.approx(1e5 + 0.25 * (stress[4] - 1e5), rel=1e-14)
 
 
+def test_stress_servo_law_and_its_clamp():
+    """warpdem/walls/servo.py's law per wall, with A the face area and v_max dt the step limit:
+    delta = clamp((sigma A - F) / K, -v_max dt, v_max dt) (sign(sigma A - F) v_max dt when
+    K = 0), T = (1 - stress_damping) delta + memory T_prev, the lower wall moved up by T and the
+    upper one down by T. Four walls: a small error, a large one either way (clamped), no
+    contact; a non-finite force moves its wall to NaN (the step's stability check stops it)."""
+    damping, memory, v_max, dt, goal = 0.25, 0.8, 2.0, 1e-6, 1e5
+    upper = np.array([1.0e-3, 1.2e-3, 1.5e-3])
+    servo = WallServo(np.zeros(3), upper, stress_damping=damping, memory=memory,
+                      max_velocity=v_max)
+    servo.set_stress((0, 1), goal)
+    servo.previous[:] = [1e-9, -2e-9, 3e-9, 0.0, 5e-9, 6e-9]
+    area_x, area_y = upper[1] * upper[2], upper[0] * upper[2]
+    stiffness = np.array([1e6, 1e6, 1e6, 0.0, 1e6, 1e6])
+    force = np.array([goal * area_x - 1e-4, goal * area_x + 1e3, goal * area_y - 1e3,
+                      goal * area_y + 1.0, 0.0, 0.0])
+    limit = v_max * dt
+    delta = [1e-4 / 1e6, -limit, limit, -limit]
+    expected = [(1 - damping) * d + memory * t for d, t in zip(delta, servo.previous[:4])]
+    servo.advance(force, stiffness, dt)
+    assert servo.lower[:2] == pytest.approx([expected[0], expected[2]], rel=1e-12)
+    assert upper[:2] - servo.upper[:2] == pytest.approx([expected[1], expected[3]], rel=1e-12)
+    assert servo.lower[2] == 0.0 and servo.upper[2] == upper[2]  # z fixed
+    assert servo.previous[4:].tolist() == [5e-9, 6e-9]
+    force[0] = math.nan
+    servo.advance(force, stiffness, dt)
+    assert math.isnan(servo.lower[0]) and math.isfinite(servo.upper[0])
+
+
 def test_a_rate_axis_turns_smoothly_and_starts_from_rest():
     servo = WallServo(np.zeros(3), np.ones(3))
     servo.set_strain_rate(2, 10.0, ramp_steps=100)
