@@ -633,12 +633,12 @@ class Simulation:
             # lists may be stale, so rebuild before refreshing
             self.rebuild()
         tick = time.perf_counter()
-        waited = self.domain.ghost_wait
+        ghost_wait_before = self.domain.ghost_wait
         if self.domain.send_lists:
             # ghosts of the rows integrated last step; overlaps the pending collective
             self.domain.refresh_ghosts(self.particles)
         t1 = time.perf_counter()
-        waited = self.domain.ghost_wait - waited
+        waited = self.domain.ghost_wait - ghost_wait_before
         timers["halo"] += t1 - tick - waited
         timers["wait"] += waited
         self._finish_step()
