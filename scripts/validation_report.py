@@ -57,7 +57,7 @@ def studies(small: bool) -> dict:
 
 
 STAGES = {
-    "studies": ("quick", []),
+    "studies": ("quick", ["test.strain_rate=70.0"]),  # the rate the studies ran at
     "calibration": ("paper", ["test.strain_rate=73.0"]),
     "table1": ("paper", []),
     "verification": ("paper", []),

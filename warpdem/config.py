@@ -112,7 +112,8 @@ class SampleConfig:
     spatial_order: bool = True
     """Number the spheres (their pids, and so their rows) along a Morton curve of their starting
     positions, generated or imported, so spheres close in space are close in memory (faster,
-    most at scale: docs/performance.md); false: the generation order or the file's row order."""
+    most at scale: docs/performance.md "Spatial order"); false: the generation order or the
+    file's row order."""
 
     def __post_init__(self) -> None:
         require(isinstance(self.spatial_order, bool), "sample.spatial_order", self.spatial_order,
@@ -420,7 +421,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {},
     "quick": {
         "sample": {"particles": 2000},
-        "test": {"strain_rate": 70.0, "axial_strain": 0.15},
+        "test": {"strain_rate": 68.9, "axial_strain": 0.15},
         "output": {"record_interval": 250},
     },
     "tiny": {
@@ -432,7 +433,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     },
 }
 """Named starting points: 'paper' = Table 1 of the paper (Chende sand, 10,000 particles);
-'quick' = 2,000 particles at an inertial number near 1e-3 (minutes on 2 cores); 'tiny' = a few
+'quick' = 2,000 particles at the paper's quasi-static limit, an inertial number of 1e-3
+(planned from sample.radius_mean; under a minute on 2 cores); 'tiny' = a few
 hundred particles for tests, expanded straight to sigma_r (a 300-sphere cloud's collision
 pressure is of the order of 10 kPa, so at a 10 kPa goal its expansion hovers without
 jamming: warpdem/apps/expansion.py)."""
