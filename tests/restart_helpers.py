@@ -12,10 +12,11 @@ import numpy as np
 from warpdem.io.results import read_results
 
 TINY = ["--preset", "tiny", "--set", "output.checkpoint_interval=2000",
-        "--set", "test.strain_rate=100.0", "--set", "test.axial_strain=0.05"]
-"""A tiny run long enough for a kill after its first checkpoint: about 21,600 steps, 3.6 s on
-one idle core, so the kill (0-1.5 s after the first checkpoint) lands before the end (with
-0.02 axial strain a fast machine finished the run and wrote summary.json before the kill)."""
+        "--set", "test.strain_rate=100.0", "--set", "test.axial_strain=0.1"]
+"""A tiny run long enough for a kill after its first checkpoint: about 35,000 steps, about
+3 s on one idle core with the first checkpoint in its first half second, so the kill (0-1.5 s
+after the first checkpoint) lands before the end (with 0.05 axial strain a fast machine
+finished the run, 2 s, and wrote summary.json before the kill)."""
 
 
 def run_killed(command: list[str], out: Path, seed: int, timeout: float = 300) -> bool:

@@ -1,15 +1,10 @@
 """Bad input exits 2 with one line naming the key, value and rule; nothing is written."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
-                          text=True, timeout=900, cwd=cwd)
+from cli_helpers import run_cli
 
 
 @pytest.mark.parametrize("assignment, fragment", [
@@ -80,12 +75,13 @@ def test_bench_prints_one_json_line():
 
 
 def test_unstable_run_stops_with_step_and_phase_and_keeps_records(tmp_path):
-    """Stop a run whose particles escape (stiffness number 0.01) with exit 3, keep the series."""
+    """Stop a run whose kinetic energy blows up (a dynamic shear at 1e5 /s) with exit 3, keep
+    the series."""
     out = tmp_path / "out"
     result = run_cli("triax", "--preset", "tiny", "--output-dir", str(out),
-                     "--set", "material.young_modulus=1e3")
+                     "--set", "test.allow_dynamic=true", "--set", "test.strain_rate=1e5")
     assert result.returncode == 3, result.stderr[-2000:]
-    assert "unstable run" in result.stderr and "phase expand" in result.stderr
+    assert "unstable run" in result.stderr and "phase shear" in result.stderr
     assert "at step" in result.stderr
     assert (out / "results.h5").exists() and (out / "curves.csv").exists()
     assert not (out / "summary.json").exists()
@@ -117,7 +113,7 @@ def test_bench_tile_copies_the_prepared_sample(boundary):
     """--tile 2: eight copies of the 200-sphere sample are timed, as dense as the sample (the
     same porosity in a box twice as long; mirrored copies between walls, translated ones in a
     cell) and as connected (translated copies between walls lost a fifth of the contacts, and
-    a cell fitted around them gained a third of the volume: docs/performance.md)."""
+    a cell fitted around them gained a third of the volume: docs/performance.md "Tiles")."""
     records = []
     for tile in ("1", "2"):
         result = run_cli("bench", "--particles", "200", "--steps", "5", "--tile", tile,

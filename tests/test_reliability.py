@@ -4,37 +4,16 @@ through the CLI: exit code, one line, and what is in the directory before and af
 import json
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
 
+from cli_helpers import one_error_line, run_cli, snapshot
 from warpdem.packing import write_packing
 
 SHORT = ["--preset", "tiny", "--set", "test.axial_strain=0.01"]
-
-
-def run_cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
-def one_error_line(result, fragment: str) -> str:
-    """The single stderr line of an exit-2 refusal, checked to contain ``fragment``."""
-    assert result.returncode == 2, result.stderr[-2000:]
-    lines = [line for line in result.stderr.splitlines() if "CUDA" not in line]
-    assert len(lines) == 1, result.stderr
-    assert fragment in lines[0] and "Traceback" not in result.stderr
-    return lines[0]
-
-
-def snapshot(directory: Path) -> dict:
-    """Every file under ``directory`` with its size and modification time."""
-    return {str(p.relative_to(directory)): (p.stat().st_size, p.stat().st_mtime_ns)
-            for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -100,16 +79,15 @@ def test_resume_refuses_files_of_another_run(finished, tmp_path):
 
 
 def test_resuming_a_finished_run_keeps_its_timing_and_clears_temporaries(finished, tmp_path):
-    """A resumed finished run reports the whole run's time and speed, not a 0.03 s segment;
-    the temporary file of a killed write is removed."""
+    """A resumed finished run changes nothing of its summary (its time and speed stay the
+    whole run's); the temporary file of a killed write is removed."""
     out = copy_run(finished, tmp_path)
     first = json.loads((out / "summary.json").read_text())
     (out / "results.h5.tmp").write_bytes(b"half")
     result = run_cli("triax", "--resume", str(out))
     assert result.returncode == 0, result.stderr[-2000:]
     again = json.loads((out / "summary.json").read_text())
-    assert again["wall_time_s"] >= first["wall_time_s"]
-    assert again["particle_steps_per_second"] == first["particle_steps_per_second"] > 0
+    assert again == first and first["particle_steps_per_second"] > 0
     assert not (out / "results.h5.tmp").exists()
 
 
@@ -189,7 +167,7 @@ def test_binary_and_overlapping_packings_are_refused(tmp_path):
 
 @pytest.mark.parametrize("assignment, fragment", [
     ("sample.particles=2", "needs at least 100 spheres"),
-    ("test.strain_rate=1e-6", "raise test.strain_rate"),
+    ("test.strain_rate=1e-6", "raise the strain rate"),
     ("test.strain_rate=1e6", "inertial number"),
 ])
 def test_unusable_tests_are_refused(tmp_path, assignment, fragment):
@@ -202,8 +180,8 @@ def test_unusable_tests_are_refused(tmp_path, assignment, fragment):
 
 def test_analyze_without_shear_rows(tmp_path):
     """analyze on a run stopped before shearing, or with no rows at all, exits 2."""
-    out = tmp_path / "unstable"
-    result = run_cli("triax", "--preset", "tiny", "--set", "material.young_modulus=1e3",
+    out = tmp_path / "unprepared"
+    result = run_cli("triax", "--preset", "tiny", "--set", "prepare.max_steps=1000",
                      "--output-dir", str(out))
     assert result.returncode == 3, result.stderr[-2000:]
     one_error_line(run_cli("analyze", str(out)), "0 shear rows")

@@ -110,4 +110,4 @@ def test_plan_varies_the_test_modes_and_shares_the_sample(tmp_path):
     rows = [{"name": "a", "k0": 0.45}, {"name": "b"}]
     write_table(tmp_path / "sweep.csv", rows, [])
     header = (tmp_path / "sweep.csv").read_text().splitlines()[0].split(",")
-    assert header[-1] == "k0" and "liquefaction_cycle" not in header
+    assert header[-2:] == ["k0", "status"] and "liquefaction_cycle" not in header

@@ -1,11 +1,11 @@
 """Small triaxial tests through the CLI and in-process: files, servo, dilatancy, trends."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+
+from cli_helpers import run_cli
 from mpi4py import MPI
 
 from warpdem.apps.triax import Triaxial
@@ -22,11 +22,6 @@ SERIES_KEYS = ["step", "time", "phase", "axial_strain", "volumetric_strain", "st
                "stress_yy", "stress_zz", "deviator_stress", "mean_stress", "porosity",
                "coordination_number", "unbalanced_force", "kinetic_energy", "wall_lower",
                "wall_upper", "wall_force"]
-
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "warpdem", *args], capture_output=True,
-                          text=True, timeout=600, cwd=cwd)
 
 
 @pytest.fixture(scope="module")

@@ -293,10 +293,14 @@ def chang_model(kn: float, alpha: float, radius_mean: float, contacts_per_volume
     return e, (1.0 - alpha) / (2.0 + 3.0 * alpha)
 
 
-def dimensionless_numbers(config, radius_mean: float, box_size: float) -> dict:
-    """The paper's groups (eq. 8): Y/sigma_r, alpha, phi, alpha_r, I, R/H."""
+def dimensionless_numbers(config, radius_mean: float, box_size: float,
+                          strain_rate: float | None = None) -> dict:
+    """The paper's groups (eq. 8): Y/sigma_r, alpha, phi, alpha_r, I, R/H; I at
+    ``strain_rate`` [1/s] (default test.strain_rate; a run passes its stages' fastest rate,
+    warpdem/protocol.py ``shear_rate``)."""
     m, t = config.material, config.test
-    inertial = t.strain_rate * math.sqrt(m.density * radius_mean**2 / t.confining_pressure)
+    rate = t.strain_rate if strain_rate is None else strain_rate
+    inertial = rate * math.sqrt(m.density * radius_mean**2 / t.confining_pressure)
     return {"stiffness_number": m.young_modulus / t.confining_pressure,
             "stiffness_ratio": m.stiffness_ratio, "friction_angle_deg": m.friction_angle_deg,
             "rolling_stiffness": m.rolling_stiffness, "inertial_number": inertial,

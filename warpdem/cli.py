@@ -13,6 +13,7 @@ from pathlib import Path
 
 from warpdem import __version__
 from warpdem.config import PAIR_SUM_MODES, ConfigError
+from warpdem.device import init_warp
 
 log = logging.getLogger("warpdem")
 
@@ -30,18 +31,6 @@ def _setup_logging(rank: int, size: int, verbose: bool) -> None:
     level = (logging.DEBUG if verbose else logging.INFO) if rank == 0 else logging.WARNING
     logging.basicConfig(level=level, stream=sys.stderr,
                         format=f"[{rank}/{size}] %(message)s", force=True)
-
-
-def _init_warp(device: str, verbose: bool) -> None:
-    import warp as wp
-
-    wp.config.quiet = not verbose
-    if not verbose:
-        wp.config.log_level = getattr(wp, "LOG_WARNING", 2) if hasattr(wp, "LOG_WARNING") else 2
-    wp.init()
-    if device != "cpu" and device not in [str(d) for d in wp.get_devices()]:
-        raise ConfigError(f"run.device = {device!r}: no such Warp device here "
-                          f"(have {', '.join(str(d) for d in wp.get_devices())})")
 
 
 def _fail(message: str, code: int = EXIT_INPUT) -> int:
@@ -64,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
 
     triax = sub.add_parser("triax", help="run a numerical triaxial test")
     _add_settings(triax)
-    triax.add_argument("--output-dir", default="triax-out", help="where results go")
+    triax.add_argument("--output-dir", help="where results go (default triax-out)")
     triax.add_argument("--resume", metavar="DIR",
                        help="continue the interrupted run in DIR from its last checkpoint")
     triax.add_argument("--overwrite", action="store_true",
@@ -95,6 +84,8 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("--zip", action="store_true", help="pair the --vary lists instead of a grid")
     sweep.add_argument("--group-size", type=int, help="ranks per test (default: all ranks)")
     sweep.add_argument("--output-dir", default="sweep-out")
+    sweep.add_argument("--overwrite", action="store_true",
+                       help="remove an earlier study's tests and tables from --output-dir first")
     sweep.add_argument("--verbose", action="store_true")
 
     cal = sub.add_parser("calibrate", help="fit free parameters to targets at several "
@@ -111,6 +102,9 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--budget", type=int, default=40, help="most tests to run")
     cal.add_argument("--group-size", type=int, help="ranks per test (default: all ranks)")
     cal.add_argument("--output-dir", default="calibrate-out")
+    cal.add_argument("--overwrite", action="store_true",
+                     help="remove an earlier calibration's tests and tables from --output-dir "
+                          "first")
     cal.add_argument("--verbose", action="store_true")
 
     analyze = sub.add_parser("analyze", help="recompute summary.json from DIR/results.h5")
@@ -126,23 +120,42 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == "info":
         return _info()
-    if args.command == "analyze":
-        return _analyze(args)
     comm = _comm()
+    if args.command == "analyze":
+        return _analyze(args, comm)
     _setup_logging(comm.rank, comm.size, getattr(args, "verbose", False))
     _warn_oversubscribed(comm)
     command = {"triax": _triax, "bench": _bench, "sweep": _sweep,
                "calibrate": _calibrate}[args.command]
+    if args.command != "bench":
+        from warpdem import stop
+
+        stop.install()
     return guarded(comm, lambda: command(args, comm))
 
 
 def guarded(comm, body) -> int:
-    """Run ``body()`` on every rank: ConfigError -> exit 2 (rank 0 prints it); any other
-    exception is logged on its rank and aborts every rank, so a job never hangs."""
+    """Run ``body()`` on every rank: ConfigError (bad input, or an OutputError: a file that
+    could not be written) -> exit 2, rank 0 prints it; a stop request -> one line, exit
+    128 + the signal; an OSError on one rank -> one line there and every rank aborts with 2;
+    any other exception is logged on its rank and aborts every rank, so a job never hangs."""
+    from warpdem import stop
+
     try:
         return body()
     except ConfigError as error:
         return _fail(str(error)) if comm.rank == 0 else EXIT_INPUT
+    except stop.Interrupted as interrupted:
+        if comm.rank == 0:
+            print(f"warpdem: stopped by {interrupted}; run the same command again to go on "
+                  f"(finished tests are kept)", file=sys.stderr)
+        return interrupted.exit_code
+    except OSError as error:
+        _fail(f"cannot write {str(error.filename or '')!r}: {error.strerror or error}")
+        sys.stderr.flush()
+        if comm.size > 1:
+            comm.Abort(EXIT_INPUT)
+        return EXIT_INPUT
     except Exception:
         log.exception("unexpected error on rank %d; aborting all ranks", comm.rank)
         sys.stderr.flush()
@@ -152,14 +165,12 @@ def guarded(comm, body) -> int:
 
 
 def _info() -> int:
-    import numpy
+    init_warp("cpu", verbose=False)
     import warp as wp
-    from mpi4py import MPI
 
-    wp.config.quiet = True
-    wp.init()
-    print(json.dumps({"warpdem": __version__, "warp": wp.__version__, "numpy": numpy.__version__,
-                      "mpi": MPI.Get_library_version().splitlines()[0].strip(),
+    from warpdem.io.results import versions
+
+    print(json.dumps({"warpdem": __version__, **versions(),
                       "devices": [str(d) for d in wp.get_devices()]}))
     return 0
 
@@ -168,100 +179,195 @@ def _triax(args, comm) -> int:
     from warpdem.apps.triax import check_plan
     from warpdem.config import build_config, config_to_toml, load_config
     from warpdem.io import outdir
-    from warpdem.parallel.domain import DecompositionError
+    from warpdem.io.results import run_attrs
 
     checkpoint = None
-    created = False
     if args.resume is not None:
         import tomllib
 
         from warpdem.io.checkpoint import read_checkpoint
 
-        if args.config or args.preset or args.set or args.overwrite:
-            raise ConfigError("--resume takes the settings of the interrupted run: drop "
-                              "--config, --preset, --set and --overwrite")
+        if args.config or args.preset or args.set or args.overwrite or args.output_dir:
+            raise ConfigError("--resume takes the settings and the directory of the "
+                              "interrupted run: drop --config, --preset, --set, --overwrite "
+                              "and --output-dir")
         out = Path(args.resume)
+        outdir.verdict_on_rank0(comm, lambda: outdir.check_free(out, "--resume"))
         checkpoint = read_checkpoint(out)
         config = build_config(tomllib.loads(checkpoint["config"]))
+        config_text = checkpoint["config"]
         run_id = checkpoint["run_id"]
-        outdir.verdict_on_rank0(comm, lambda: outdir.check_resume(out, checkpoint))
+        claim = outdir.verdict_on_rank0(comm, lambda: outdir.claim_resume(out, checkpoint))
     else:
         config = load_config(args.config, args.preset, args.set)
-        if not args.output_dir:
+        if args.output_dir == "":
             raise ConfigError("--output-dir '': must name a directory")
-        out = Path(args.output_dir)
-        radii = _check_packing(config)
-        check_plan(config, radii)
-        created = outdir.verdict_on_rank0(comm,
-                                          lambda: outdir.check_new_run(out, args.overwrite))
+        out = Path(args.output_dir or DEFAULT_OUTPUT_DIR)
+        check_plan(config, _check_packing(config))
+        config_text = config_to_toml(config)
+        claim = outdir.verdict_on_rank0(
+            comm, lambda: outdir.claim_new_run(out, args.overwrite, config_text))
         run_id = comm.bcast(outdir.new_run_id() if comm.rank == 0 else None, root=0)
-    _init_warp(config.run.device, args.verbose)
-    from warpdem.apps.triax import PhaseBudgetError, Triaxial, print_table
-    from warpdem.io import results
-    from warpdem.io.checkpoint import Checkpointer, restore
+    accepted = False
+    try:
+        init_warp(config.run.device, args.verbose)
+        from warpdem.apps.triax import Triaxial
+        from warpdem.phases import FINISHED
+
+        test = Triaxial(config, comm, out)
+        finished = checkpoint is not None and checkpoint["state"]["phase"] == FINISHED
+        if not finished:
+            _start(test, checkpoint)
+        accepted = True
+        if comm.rank == 0:
+            claim.commit()
+        if finished:
+            if comm.rank == 0:
+                print(f"the run in {out}/ is finished already: nothing to do")
+            return 0
+        return _run_accepted(test, checkpoint is not None, config_text,
+                             run_attrs(config_text, comm.size) | {"run_id": run_id})
+    finally:
+        if comm.rank == 0:
+            claim.release(refused=not accepted)
+
+
+DEFAULT_OUTPUT_DIR = "triax-out"
+
+
+def _start(test, checkpoint: dict | None) -> None:
+    """Generate the sample or restore the checkpoint: the last checks of a run (a
+    decomposition that does not fit, a cloud that cannot be placed) as ConfigErrors."""
+    from warpdem.io.checkpoint import restore
+    from warpdem.parallel.domain import DecompositionError
+
+    try:
+        if checkpoint is not None:
+            restore(test, checkpoint)
+            test.sim.domain.check_width(test.sim.walls.lower, test.sim.walls.upper,
+                                        test.sim.halo)
+            log.info("resume: %s from step %d, phase %d, on %d ranks", test.output_dir,
+                     test.sim.step_count, test.phase, test.comm.size)
+        else:
+            test.generate()
+    except DecompositionError as error:
+        raise ConfigError(str(error)) from None
+
+
+def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:
+    """The run of an accepted test into its directory (collective): exit 0, 3 (unstable,
+    records kept) or 128 + a signal (stopped, checkpoint written)."""
+    from warpdem import stop
+    from warpdem.apps.triax import PhaseBudgetError, print_table
+    from warpdem.io import outdir, results
+    from warpdem.io.checkpoint import Checkpointer
+    from warpdem.parallel.domain import DecompositionError
     from warpdem.simulation import UnstableError
 
-    config_text = config_to_toml(config)
-    attrs = _attrs(config_text, comm.size) | {"run_id": run_id}
-    test = Triaxial(config, comm, out)
-    code = 0
-    summary = None
+    comm, out, config = test.comm, test.output_dir, test.config
+    if not resumed:
+        outdir.rank0_writes(comm, lambda: (out / "config.toml").write_text(config_text))
+    test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
+                                    config_text, attrs)
+    code, summary, failure = 0, None, None
     try:
-        try:
-            if checkpoint is not None:
-                restore(test, checkpoint)
-                test.sim.domain.check_width(test.sim.walls.lower, test.sim.walls.upper,
-                                            test.sim.halo)
-                log.info("resume: %s from step %d, phase %d, on %d ranks", out,
-                         test.sim.step_count, test.phase, comm.size)
-            else:
-                test.generate()
-        except (DecompositionError, ConfigError) as error:
-            if created:
-                out.rmdir()  # made by the probe, still empty: leave no trace
-            raise ConfigError(str(error)) from None
-        if comm.rank == 0 and checkpoint is None:
-            (out / "config.toml").write_text(config_text)
-        test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
-                                        config_text, attrs)
-        summary = test.run(resume=checkpoint is not None)
+        summary = test.run(resume=resumed)
         test.checkpoints.write(test)
-    except (UnstableError, PhaseBudgetError) as error:
+    except (UnstableError, PhaseBudgetError, DecompositionError) as error:
         # raised on every rank together (global criteria)
-        if comm.rank == 0:
-            rows = len(test.recorder.rows.get("step", []))
-            what = "unstable run" if isinstance(error, UnstableError) else "preparation failed"
-            print(f"warpdem: error: {what}: {error}; keeping the {rows} recorded rows",
-                  file=sys.stderr)
-        code = EXIT_UNSTABLE
+        what = "preparation failed" if isinstance(error, PhaseBudgetError) else "unstable run"
+        if isinstance(error, DecompositionError):
+            error = f"the box shrank below the ranks' halo widths ({error})"
+        failure, code = f"{what}: {error}", EXIT_UNSTABLE
+    except stop.Interrupted as interrupted:
+        code = interrupted.exit_code
+        step = test.sim.step_count
+        if test.phase > 0:
+            test.checkpoints.write(test)
+            failure = (f"stopped at step {step} by {interrupted}; resume with --resume {out}")
+        else:
+            failure = f"stopped at step {step} by {interrupted}, before anything to resume"
     results.write_outputs(test, out, summary, attrs)
-    if comm.rank == 0 and summary is not None:
-        print_table(summary)
-        print(f"results in {out}/")
+    if comm.rank == 0:
+        if failure is not None:
+            rows = len(test.recorder.rows.get("step", []))
+            kept = "" if code != EXIT_UNSTABLE else f"; keeping the {rows} recorded rows"
+            print(f"warpdem: {'error: ' if code == EXIT_UNSTABLE else ''}{failure}{kept}",
+                  file=sys.stderr)
+        if summary is not None:
+            print_table(summary)
+            print(f"results in {out}/")
     return code
 
 
 def _sweep(args, comm) -> int:
     from warpdem.apps import sweep
+    from warpdem.apps.triax import check_plan
 
     vary = sweep.parse_vary(args.vary)
     tests = sweep.plan({"config": args.config, "preset": args.preset, "set": args.set}, vary,
                        args.zip)
-    from warpdem.apps.triax import check_plan
-
     for test in tests:
         check_plan(test["config"], _check_packing(test["config"]))
     if args.group_size is not None and not (1 <= args.group_size <= comm.size):
         raise ConfigError(f"--group-size {args.group_size}: must be in [1, {comm.size}]")
-    _init_warp(tests[0]["config"].run.device, args.verbose)
     out = Path(args.output_dir)
-    rows = sweep.run_sweep(comm, tests, out, args.group_size)
-    keys = [k for k, _ in vary]
+
+    def study(rows_of) -> int:
+        rows = rows_of()
+        keys = [k for k, _ in vary]
+        if comm.rank == 0:
+            sweep.write_table(out / "sweep.csv", rows, keys)
+            sweep.write_sweep_plots(out, rows, keys)
+            print(f"{len(rows)} tests; table in {out / 'sweep.csv'}")
+        return _study_failures(comm, rows)
+
+    return _own_study(comm, out, args, tests[0]["config"].run.device, study,
+                      lambda: sweep.run_sweep(comm, tests, out, args.group_size),
+                      lambda: sweep.check_reuse(out, tests))
+
+
+def _own_study(comm, out: Path, args, device: str, body, rows_of, reuse_check=None) -> int:
+    """Hold a study's directory (its lock; with --overwrite what an earlier study wrote is
+    removed once the device is checked; without, ``reuse_check()`` refuses tests of other
+    settings first), run ``body(rows_of)`` and release it."""
+    from warpdem.apps.sweep import test_folders
+    from warpdem.io import outdir
+
+    def claim():
+        held = outdir.claim_study(out, args.overwrite)
+        if args.overwrite:
+            held.remove += [name for name in test_folders(out) if name not in held.remove]
+        elif reuse_check is not None:
+            try:
+                reuse_check()
+            except ConfigError:
+                held.release(refused=True)
+                raise
+        return held
+
+    held = outdir.verdict_on_rank0(comm, claim)
+    accepted = False
+    try:
+        init_warp(device, args.verbose)
+        accepted = True
+        if comm.rank == 0:
+            held.commit()
+        return body(rows_of)
+    finally:
+        if comm.rank == 0:
+            held.release(refused=not accepted)
+
+
+def _study_failures(comm, rows: list[dict]) -> int:
+    """Print one line per failed test of a study (rank 0); exit 3 when there is one."""
+    from warpdem.apps.sweep import failures
+
+    lines = failures(rows)
     if comm.rank == 0:
-        sweep.write_table(out / "sweep.csv", rows, keys)
-        sweep.write_sweep_plots(out, rows, keys)
-        print(f"{len(rows)} tests; table in {out / 'sweep.csv'}")
-    return 0
+        for line in lines:
+            print(f"warpdem: error: {line}; its records are kept", file=sys.stderr)
+    return EXIT_UNSTABLE if lines else 0
 
 
 def _calibrate(args, comm) -> int:
@@ -271,6 +377,7 @@ def _calibrate(args, comm) -> int:
 
     base = load_config(args.config, args.preset, args.set)
     targets = calibrate.parse_targets(args.target, base.test.confining_pressure)
+    calibrate.check_targets(targets, base.test)
     free = calibrate.parse_free(args.free)
     pressures = sorted({t.pressure for t in targets})
     if args.budget < len(pressures) * (len(free) + 1):
@@ -291,20 +398,27 @@ def _calibrate(args, comm) -> int:
     for corner in ({p.key: p.low for p in free}, {p.key: p.high for p in free}):
         for config in configs(corner):
             check_plan(config, _check_packing(config))
-    _init_warp(base.run.device, args.verbose)
     out = Path(args.output_dir)
-    result = calibrate.run_calibration(comm, configs, targets, free, args.budget, out, size)
-    if comm.rank == 0 and result["best"] is not None:
-        best = load_config(args.config, args.preset, args.set + [
-            f"{k}={v!r}" for k, v in result["values"].items()])
-        (out / "calibrated.toml").write_text(config_to_toml(best))
-        values = ", ".join(f"{k} = {v:.4g}" for k, v in result["values"].items())
-        misses = ", ".join(f"{t.label} {result['best'][t.label]:.3g} (target {t.value:g} +- "
-                           f"{t.tolerance:g})" for t in targets)
-        print(f"{'converged' if result['converged'] else 'NOT converged'} "
-              f"({result['reason']}) after {result['tests']} tests: {values}; {misses}; "
-              f"settings in {out / 'calibrated.toml'}")
-    return 0 if result["converged"] else 4
+
+    def study(result_of) -> int:
+        result = result_of()
+        if comm.rank == 0 and result["best"] is not None:
+            best = load_config(args.config, args.preset, args.set + [
+                f"{k}={v!r}" for k, v in result["values"].items()])
+            (out / "calibrated.toml").write_text(config_to_toml(best))
+            values = ", ".join(f"{k} = {v:.4g}" for k, v in result["values"].items())
+            misses = ", ".join(f"{t.label} {result['best'][t.label]:.3g} (target {t.value:g} "
+                               f"+- {t.tolerance:g})" for t in targets)
+            print(f"{'converged' if result['converged'] else 'NOT converged'} "
+                  f"({result['reason']}) after {result['tests']} tests: {values}; {misses}; "
+                  f"settings in {out / 'calibrated.toml'}")
+        if result["failed"]:
+            _study_failures(comm, result["failed"])
+        return 0 if result["converged"] else 4
+
+    return _own_study(comm, out, args, base.run.device, study,
+                      lambda: calibrate.run_calibration(comm, configs, targets, free,
+                                                        args.budget, out, size))
 
 
 def _check_packing(config):
@@ -331,14 +445,13 @@ def _warn_oversubscribed(comm) -> None:
                     ranks, cores, cores)
 
 
-def _attrs(config_text: str, ranks: int) -> dict:
-    import warp as wp
+def _analyze(args, comm) -> int:
+    """Rank 0 does the work and prints; the other ranks of an ``mpiexec`` return its code."""
+    code = _analyze_on_rank0(args) if comm.rank == 0 else None
+    return comm.bcast(code, root=0)
 
-    return {"config": config_text, "warpdem_version": __version__, "warp_version": wp.__version__,
-            "ranks": ranks}
 
-
-def _analyze(args) -> int:
+def _analyze_on_rank0(args) -> int:
     import tomllib
 
     import numpy as np
@@ -391,7 +504,7 @@ def _bench(args, comm) -> int:
 
     bench_config(args.particles, args.packing, args.device, args.seed, args.pair_sum,
                  args.set)  # the settings are checked before anything runs
-    _init_warp(args.device, args.verbose)
+    init_warp(args.device, args.verbose)
 
     result = run_bench(comm, args.particles, args.steps, args.packing, args.device, args.seed,
                        args.pair_sum, args.tile, args.set)

@@ -133,11 +133,17 @@ def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"sample.packing_file = {str(path)!r}: unreadable "
                               f"({error.strerror or error})") from None
         rows = []
+        columns = None  # (count, line number) of the first sphere line
         for number, line in enumerate(text_lines, 1):
             text = line.strip()
             if not text or text.startswith("#"):
                 continue
             parts = text.split()
+            columns = columns or (len(parts), number)
+            if len(parts) != columns[0]:
+                raise ConfigError(f"sample.packing_file = {str(path)!r}: line {number} has "
+                                  f"{len(parts)} columns, line {columns[1]} {columns[0]}: "
+                                  f"every line must be 'x y z r' with the same columns")
             try:
                 values = [float(v) for v in parts[:4]]
             except ValueError:
@@ -247,7 +253,7 @@ def tile_packing(centres: np.ndarray, radii: np.ndarray, lower, lengths, copies:
     were, copy c along an axis holding lower + c L + u for even c and lower + (c + 1) L - u
     for odd c, u = x - lower, so a sphere that touched a wall meets its own image there, at
     twice its wall overlap; translated copies would meet at random offsets and come apart
-    under load (docs/performance.md, fifth sitting). Without ``mirror`` (a periodic cell, its
+    under load (docs/performance.md "Tiles"). Without ``mirror`` (a periodic cell, its
     centres inside it) the copies are translated, lower + c L + u: the cell's own images.
     Centres [m] shape (copies^3 N, 3), radii [m] shape (copies^3 N,)."""
     lower = np.asarray(lower, dtype=float)

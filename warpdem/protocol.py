@@ -126,10 +126,14 @@ def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
     """A stage from its line; axes it leaves out keep ``previous``'s controls."""
     axes = dict(zip(AXES, previous.axes)) if previous is not None else {}
     until = None
+    named: set[str] = set()
     for word in text.split():
         name, eq, raw = word.partition("=")
         if not eq or name not in AXES + ("until",):
             raise ConfigError(f"{where}: {word!r} must be x=, y=, z= or until=")
+        if name in named:
+            raise ConfigError(f"{where}: {name}= is given twice in one stage")
+        named.add(name)
         if name == "until":
             kind, _, number = raw.partition(":")
             if kind not in UNTIL_KINDS or not number:
@@ -170,9 +174,10 @@ def _repeat(text: str, stages: list[Stage], where: str) -> list[Stage]:
     return stages[-int(count):] * int(times)
 
 
-def parse_stages(lines: list[str]) -> list[Stage]:
+def parse_stages(lines: list[str], previous: Stage | None = None) -> list[Stage]:
     """Stages from their lines (test.stages), each checked; a line ``repeat=KxN`` adds the
-    last K stages N more times (cycles in a user's protocol)."""
+    last K stages N more times (cycles in a user's protocol). ``previous``: the stage the
+    lines continue (its controls are the first line's defaults)."""
     stages: list[Stage] = []
     for k, text in enumerate(lines):
         where = f"test.stages[{k}]"
@@ -181,7 +186,7 @@ def parse_stages(lines: list[str]) -> list[Stage]:
         if text.strip().startswith("repeat="):
             stages.extend(_repeat(text.strip(), stages, where))
         else:
-            stages.append(parse_stage(text, stages[-1] if stages else None, where))
+            stages.append(parse_stage(text, stages[-1] if stages else previous, where))
     return stages
 
 
@@ -216,18 +221,80 @@ def stage_lines(test: TestConfig) -> list[str]:
 
 def stages_for(test: TestConfig) -> list[Stage]:
     """The checked stages of a test."""
-    return parse_stages(stage_lines(test))
+    stages = parse_stages(stage_lines(test))
+    check_ends(test, stages)
+    return stages
+
+
+def check_ends(test: TestConfig, stages: list[Stage]) -> None:
+    """ConfigError for a stage that would end at once or never, where its start is known
+    before the run: the first stage starts from the consolidated state (zero axial strain,
+    s_zz = test.confining_pressure, q = 0), a stage after one that ended on an axial strain
+    starts at that strain; an axial strain beyond test.axial_strain is never reached (the
+    shear ends there first)."""
+    start = {"axial_strain": 0.0, "axial_stress": test.confining_pressure,
+             "deviator_stress": 0.0}
+    for k, stage in enumerate(stages):
+        where = f"stage {k + 1} ({stage.text()})"
+        if stage.until == "axial_strain" and abs(stage.value) > test.axial_strain:
+            raise ConfigError(f"{where}: never ends: the shear stops at test.axial_strain = "
+                              f"{test.axial_strain!r} first")
+        if stage.until in start and (start[stage.until] - stage.value) * stage.direction >= 0:
+            raise ConfigError(f"{where}: ends at once: {stage.until} starts at "
+                              f"{start[stage.until]!r}, already past {stage.value!r} in the "
+                              f"direction of z's rate")
+        known = stage.until == "axial_strain"
+        start = {"axial_strain": stage.value} if known else {}
+
+
+def axial_rate(stage: Stage) -> float:
+    """|z's strain rate| of a stage [1/s] (0 when z is not at a rate)."""
+    z = stage.axes[2]
+    return abs(z.value) if z.kind == "rate" else 0.0
+
+
+def shear_rate(test: TestConfig, stages: list[Stage]) -> float:
+    """The fastest strain rate of any axis in the stages [1/s] (test.strain_rate when no
+    axis is at a rate): the rate of the shear's inertial number."""
+    return max((abs(rule.value) for stage in stages for rule in stage.axes
+                if rule.kind == "rate"), default=test.strain_rate)
 
 
 def planned_strain(test: TestConfig, stages: list[Stage]) -> float:
     """Axial strain path length of the stages [-]: the distance between successive strain
     thresholds, test.axial_strain for a stage that ends on a stress or a step count (an
     upper bound: the shear also ends there)."""
-    total, at = 0.0, 0.0
+    return sum(_stage_strains(test, stages))
+
+
+def _stage_strains(test: TestConfig, stages: list[Stage]) -> list[float]:
+    out, at = [], 0.0
     for stage in stages:
         if stage.until == "axial_strain":
-            total += abs(stage.value - at)
+            out.append(abs(stage.value - at))
             at = stage.value
         else:
-            total += test.axial_strain
+            out.append(test.axial_strain)
+    return out
+
+
+def planned_steps(test: TestConfig, stages: list[Stage], dt: float) -> float:
+    """An upper bound of the shear's steps with time step ``dt`` [s], the rate ramp aside:
+    per stage its step count, or its strain path (as in ``planned_strain``) at z's rate
+    (every other end condition needs z at a rate, ``Stage.check``)."""
+    total = 0.0
+    for stage, strain in zip(stages, _stage_strains(test, stages), strict=True):
+        total += stage.value if stage.until == "steps" else strain / (axial_rate(stage) * dt)
     return total
+
+
+def peak_stress(test: TestConfig, stages: list[Stage]) -> float:
+    """The largest stress the test asks for [Pa]: the confining pressure, the stages' stress
+    controls and stress end conditions."""
+    values = [test.confining_pressure]
+    for stage in stages:
+        values += [rule.value for rule in stage.axes if rule.kind in ("stress", "mean_stress")]
+        if stage.until in STRESS_CONDITIONS:
+            values.append(abs(stage.value) + (test.confining_pressure
+                                              if stage.until == "deviator_stress" else 0.0))
+    return max(values)

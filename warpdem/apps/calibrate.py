@@ -53,6 +53,18 @@ DEFAULT_TOLERANCES = {"young_modulus": ("relative", 0.05), "young_modulus_50": (
                       "mean_effective_stress_final": ("relative", 0.05),
                       "phase_transformation_mean_stress": ("relative", 0.05)}
 """Tolerance of a target given without one."""
+TARGET_RANGES = {"young_modulus": (0.0, math.inf), "young_modulus_50": (0.0, math.inf),
+                 "poisson_ratio": (-1.0, 1.0), "peak_friction_angle_deg": (0.0, 90.0),
+                 "dilatancy_angle_deg": (-90.0, 90.0), "peak_deviator_stress": (0.0, math.inf),
+                 "k0": (0.0, math.inf), "constrained_modulus": (0.0, math.inf),
+                 "compression_index": (0.0, math.inf), "swelling_index": (0.0, math.inf),
+                 "excess_pore_pressure_final": (-math.inf, math.inf),
+                 "mean_effective_stress_final": (0.0, math.inf),
+                 "phase_transformation_mean_stress": (0.0, math.inf)}
+"""Open interval of the values a target may take (the physical range of the quantity)."""
+OEDOMETER_TARGETS = {"k0", "constrained_modulus", "compression_index", "swelling_index"}
+UNDRAINED_TARGETS = {"excess_pore_pressure_final", "mean_effective_stress_final",
+                     "phase_transformation_mean_stress"}
 DEFAULT_FREE = ["material.friction_angle_deg=10:40", "material.rolling_stiffness=0:1.5"]
 CANDIDATES = 4096
 MIN_RADIUS = 1e-3
@@ -117,6 +129,25 @@ def parse_targets(items: list[str], default_pressure: float) -> list[Target]:
     if len(set(labels)) != len(labels):
         raise ConfigError(f"--target: {', '.join(labels)}: a value is given twice")
     return targets
+
+
+def check_targets(targets: list[Target], test) -> None:
+    """ConfigError for a target outside its quantity's physical range (TARGET_RANGES) or
+    one the test mode does not report (docs/results.md)."""
+    for t in targets:
+        low, high = TARGET_RANGES[t.name]
+        if not low < t.value < high:
+            raise ConfigError(f"--target {t.name}@{t.pressure:g}={t.value:g}: must be in "
+                              f"({low:g}, {high:g})")
+        if t.name in OEDOMETER_TARGETS and test.mode != "oedometer":
+            raise ConfigError(f"--target {t.name}: only an oedometer test reports it "
+                              f"(test.mode = {test.mode!r})")
+        if test.mode == "oedometer" and t.name not in OEDOMETER_TARGETS | UNDRAINED_TARGETS:
+            raise ConfigError(f"--target {t.name}: an oedometer test does not report it; "
+                              f"choose from {', '.join(sorted(OEDOMETER_TARGETS))}")
+        if t.name in UNDRAINED_TARGETS and test.drainage != "undrained":
+            raise ConfigError(f"--target {t.name}: only an undrained test reports it "
+                              f"(test.drainage = {test.drainage!r})")
 
 
 def parse_free(items: list[str]) -> list[FreeParameter]:
@@ -289,7 +320,8 @@ def calibrate(targets: list[Target], free: list[FreeParameter], budget: int, eva
 def run_calibration(comm, configs, targets: list[Target], free: list[FreeParameter],
                     budget: int, out: Path, group_size: int) -> dict:
     """The calibration as ``calibrate`` runs it (collective): every test a triaxial test in
-    ``out/tests/<test_name>`` (finished ones are read back, so a rerun resumes), on rank groups
+    ``out/tests/<test_name>`` (finished ones with the same settings are read back, so a rerun
+    resumes; a test that failed counts as undefined values, listed in ``failed``), on rank groups
     of ``group_size`` that keep their prepared samples across rounds; ``configs(params)``
     gives the test configs of a parameter set, one per target pressure in ascending order.
     Writes ``out/calibration.csv``; returns ``calibrate``'s result."""
@@ -297,6 +329,7 @@ def run_calibration(comm, configs, targets: list[Target], free: list[FreeParamet
 
     pressures = sorted({t.pressure for t in targets})
     runner = sweep.group_runner(comm, group_size)  # prepared samples kept across the rounds
+    failed: list[dict] = []
 
     def evaluate(sets: list[dict]) -> list[dict]:
         tests = []
@@ -305,6 +338,7 @@ def run_calibration(comm, configs, targets: list[Target], free: list[FreeParamet
                 tests.append({"name": test_name(params, p), "values": {}, "config": config})
         rows = {row["name"]: row for row in sweep.run_sweep(comm, tests, out / "tests",
                                                             group_size, runner)}
+        failed.extend(row for row in rows.values() if row.get("status") != "finished")
         def value(row: dict, name: str) -> float:
             found = row.get(name)  # None: null in a summary read back (not defined there)
             return math.nan if found is None else float(found)
@@ -316,7 +350,7 @@ def run_calibration(comm, configs, targets: list[Target], free: list[FreeParamet
     runner.comm.Free()
     if comm.rank == 0 and result["best"] is not None:
         write_history(out / "calibration.csv", result["history"])
-    return result
+    return result | {"failed": failed}
 
 
 def test_name(params: dict, pressure: float) -> str:

@@ -26,6 +26,7 @@ import numpy as np
 
 from warpdem.config import (ConfigError, config_to_dict, config_to_toml, load_config,
                             parse_assignment)
+from warpdem.io import outdir
 
 log = logging.getLogger(__name__)
 
@@ -53,19 +54,46 @@ MODE_KEYS = ["drainage", "stages_completed", "mean_effective_stress_final",
 has them."""
 
 
+def split_values(text: str) -> list[str]:
+    """The comma-separated values of a ``--vary`` list, commas inside brackets or quotes kept
+    (``[1, 2],[3, 4]`` is two list values)."""
+    parts, depth, quote, start = [], 0, "", 0
+    for index, char in enumerate(text):
+        if quote:
+            quote = "" if char == quote else quote
+        elif char in "\"'":
+            quote = char
+        elif char in "[{":
+            depth += 1
+        elif char in "]}":
+            depth -= 1
+        elif char == "," and depth == 0:
+            parts.append(text[start:index])
+            start = index + 1
+    parts.append(text[start:])
+    return parts
+
+
 def parse_vary(items: list[str]) -> list[tuple[str, list]]:
-    """``key=v1,v2`` -> [(key, [v1, v2])], values parsed as TOML (validated later)."""
+    """``key=v1,v2`` -> [(key, [v1, v2])], values parsed as TOML (validated later); a key
+    given twice or a value given twice in one list is refused."""
     out = []
     for item in items:
         if "=" not in item:
             raise ConfigError(f"--vary {item!r}: must be key=v1,v2,...")
         key, raw = item.split("=", 1)
+        key = key.strip()
         values = []
-        for text in raw.split(","):
+        for text in split_values(raw):
+            if not text.strip():
+                raise ConfigError(f"--vary {item!r}: an empty value")
             values.append(parse_assignment(f"{key}={text}")[key.split('.')[0]][key.split('.')[1]])
-        if not values or any(v == "" for v in values):
-            raise ConfigError(f"--vary {item!r}: needs at least one value")
-        out.append((key.strip(), values))
+        if any(values[i] == values[j] for i in range(len(values)) for j in range(i)):
+            raise ConfigError(f"--vary {item!r}: a value is given twice")
+        if key in [k for k, _ in out]:
+            raise ConfigError(f"--vary {item!r}: {key} is varied twice; give all its values "
+                              f"in one --vary")
+        out.append((key, values))
     return out
 
 
@@ -107,6 +135,14 @@ def preparation_key(config) -> str:
     return json.dumps(values, sort_keys=True)
 
 
+class Failure(Exception):
+    """A test of a study that did not finish: its status and the error's line."""
+
+    def __init__(self, status: str, message: str):
+        super().__init__(f"{status}: {message}")
+        self.status, self.message = status, message
+
+
 class TestRunner:
     """Runs single triaxial tests on a communicator, reusing prepared samples by preparation key.
 
@@ -120,34 +156,50 @@ class TestRunner:
         self.preparations = 0
 
     def run(self, config, directory: Path) -> dict:
-        """Run one test into ``directory`` (collective); returns its summary."""
-        import warp as wp
-
-        from warpdem import __version__
-        from warpdem.apps.triax import Triaxial
+        """Run one test into ``directory`` (collective); returns its summary. A test that
+        fails (unstable, or a preparation that does not reach its goal) keeps its records
+        and returns a summary with ``status`` 'unstable' or 'preparation failed' and the
+        ``error`` line, so the study goes on with the other tests."""
+        from warpdem.apps.triax import PhaseBudgetError, Triaxial
         from warpdem.io import checkpoint, results
+        from warpdem.parallel.domain import DecompositionError
+        from warpdem.simulation import UnstableError
 
         key = preparation_key(config)
-        if key not in self.prepared:
-            prep = Triaxial(config, self.comm)
-            prep.prepare()
-            self.prepared[key] = checkpoint.capture(prep)
-            self.preparations += 1
-            log.info("sweep: sample prepared for %s (reused by tests with the same "
-                     "preparation)", directory.name)
-        triax = Triaxial(config, self.comm, directory)
-        checkpoint.restore(triax, self.prepared[key])
-        triax.sim.set_material(config.material)
-        triax.shear()
-        summary = triax.summary()
         text = config_to_toml(config)
-        if self.comm.rank == 0:
-            directory.mkdir(parents=True, exist_ok=True)
-            (directory / "config.toml").write_text(text)
-        attrs = {"config": text, "warpdem_version": __version__,
-                 "warp_version": wp.__version__, "ranks": self.comm.size}
+        attrs = results.run_attrs(text, self.comm.size)
+        triax = None
+        try:
+            if key not in self.prepared:
+                triax = Triaxial(config, self.comm)  # a failed preparation's records are kept
+                triax.prepare()
+                self.prepared[key] = checkpoint.capture(triax)
+                self.preparations += 1
+                log.info("sweep: sample prepared for %s (reused by tests with the same "
+                         "preparation)", directory.name)
+            elif isinstance(self.prepared[key], Failure):
+                raise self.prepared[key]
+            triax = Triaxial(config, self.comm, directory)
+            checkpoint.restore(triax, self.prepared[key])
+            triax.sim.set_material(config.material)
+            triax.shear()
+            summary = triax.summary()
+        except (UnstableError, PhaseBudgetError, DecompositionError, Failure) as error:
+            if not isinstance(error, Failure):
+                error = Failure("preparation failed" if isinstance(error, PhaseBudgetError)
+                                else "unstable", str(error))
+            self.prepared.setdefault(key, error)  # the other tests of this sample fail too
+            summary = {"status": error.status, "error": error.message}
+            if triax is None:
+                triax = Triaxial(config, self.comm, directory)
+        outdir.rank0_writes(self.comm, lambda: _write_config(directory, text))
         results.write_outputs(triax, directory, summary, attrs)
         return summary
+
+
+def _write_config(directory: Path, text: str) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "config.toml").write_text(text)
 
 
 IDLE_POLL_S = 0.05
@@ -179,6 +231,7 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
         raise ConfigError(f"--group-size {size}: must divide the {comm.size} ranks")
     groups = comm.size // size
     color = comm.rank // size
+    outdir.verdict_on_rank0(comm, lambda: check_reuse(out, tests))
     own = runner is None
     if own:
         runner = group_runner(comm, size)
@@ -196,8 +249,12 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
                          **json.loads(summary_path.read_text())})
             continue
         summary = runner.run(test["config"], directory)
-        log.info("sweep: %s: phi_m %.2f deg, psi %.2f deg", test["name"],
-                 summary["peak_friction_angle_deg"], summary["dilatancy_angle_deg"])
+        if summary["status"] == "finished":
+            log.info("sweep: %s: phi_m %s deg, psi %s deg", test["name"],
+                     _rounded(summary.get("peak_friction_angle_deg")),
+                     _rounded(summary.get("dilatancy_angle_deg")))
+        else:
+            log.warning("sweep: %s: %s: %s", test["name"], summary["status"], summary["error"])
         rows.append({"name": test["name"], **test["values"], **summary})
     if own:
         group.Free()
@@ -208,17 +265,44 @@ def run_sweep(comm, tests: list[dict], out: Path, group_size: int | None,
     return [merged[t["name"]] for t in tests if t["name"] in merged]
 
 
+def _rounded(value) -> str:
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.2f}"
+
+
+def check_reuse(out: Path, tests: list[dict]) -> None:
+    """ConfigError naming the first test whose folder in ``out`` holds a run of other
+    settings than the test asks (a finished test is reused only with its own settings)."""
+    for test in tests:
+        reason = outdir.stale_test(out / test["name"], config_to_toml(test["config"]))
+        if reason is not None:
+            raise ConfigError(f"--output-dir {str(out)!r}: test {test['name']!r} there was run "
+                              f"with other settings ({reason}): pass --overwrite to start "
+                              f"over, or choose another --output-dir")
+
+
+def test_folders(out: Path) -> list[str]:
+    """The folders of ``out`` that hold a test's run (config.toml and results.h5)."""
+    if not out.is_dir():
+        return []
+    return [entry.name for entry in sorted(out.iterdir()) if entry.is_dir()
+            and (entry / "config.toml").is_file() and (entry / "results.h5").is_file()]
+
+
+def failures(rows: list[dict]) -> list[str]:
+    """One line per failed test of a study's rows."""
+    return [f"test {row['name']!r}: {row['status']}: {row.get('error')}" for row in rows
+            if row.get("status", "finished") != "finished"]
+
+
 def write_table(path: Path, rows: list[dict], keys: list[str]) -> None:
     """sweep.csv: one row per test, the varied values then the summary values."""
-    tmp = path.with_suffix(".csv.tmp")
-    columns = TABLE_KEYS + [k for k in MODE_KEYS if any(k in row for row in rows)]
-    with open(tmp, "w", newline="") as f:
+    columns = TABLE_KEYS + [k for k in MODE_KEYS if any(k in row for row in rows)] + ["status"]
+    with outdir.atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["name", *keys, *columns])
         for row in rows:
             writer.writerow([row["name"], *[row.get(k) for k in keys],
                              *[row.get(k) for k in columns]])
-    tmp.replace(path)
 
 
 def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path]:
@@ -232,6 +316,7 @@ def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path
     from warpdem.analysis import shear_curves
     from warpdem.io.results import read_results
 
+    rows = [row for row in rows if row.get("status", "finished") == "finished"]
     plots = out / "plots"
     plots.mkdir(parents=True, exist_ok=True)
     written = []

@@ -27,6 +27,7 @@ import time
 import numpy as np
 from mpi4py import MPI
 
+from warpdem import stop
 from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
 from warpdem.cell import CELL_STIFFNESS_INTERVAL
@@ -37,7 +38,8 @@ from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, re
                              sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
-from warpdem.protocol import STRESS_CONDITIONS, planned_strain, stages_for
+from warpdem.protocol import (STRESS_CONDITIONS, parse_stages, peak_stress, planned_steps,
+                               shear_rate, stages_for)
 from warpdem.recorder import Recorder
 from warpdem.simulation import Simulation, UnstableError
 from warpdem.walls.servo import AxisControl, WallServo
@@ -55,6 +57,10 @@ MIN_SPHERES = 100
 """Fewest spheres of a triaxial test: below this the box edge is under about five mean
 diameters, so nothing of the sample lies two diameters from every wall (the interior box of
 ``porosity_interior`` is empty) and each wall stress rests on a handful of contacts."""
+MAX_OVERLAP_RATIO = 0.1
+"""Largest estimated mean overlap over the radius at the test's largest stress
+(warpdem/contact/model.py MEAN_FORCE_FACTOR): past it the soft-contact model no longer
+describes grains (docs/triaxial.md "Checks before a run")."""
 MAX_INERTIAL_NUMBER = 1e-2
 """Largest planned inertial number accepted without test.allow_dynamic: ten times the
 paper's quasi-static limit (its Figure 4)."""
@@ -80,17 +86,28 @@ def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
     if count < MIN_SPHERES:
         raise ConfigError(f"{where}: a triaxial test needs at least {MIN_SPHERES} spheres "
                           f"(with fewer, no sphere lies two diameters from every wall)")
-    dt = LAWS[m.contact_law].time_step(m, r_min, config.run.dt_factor)
-    steps = planned_strain(t, stages_for(t)) / (t.strain_rate * dt)
+    law = LAWS[m.contact_law]
+    dt = law.time_step(m, r_min, config.run.dt_factor)
+    stages = stages_for(t)
+    rate = shear_rate(t, stages)
+    key = "test.strain_rate" if t.mode != "stages" else "test.stages"
+    steps = planned_steps(t, stages, dt)
     if steps > t.max_steps:
-        raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: plans {steps:.3g} shear steps "
-                          f"(dt {dt:.3g} s), more than test.max_steps = {t.max_steps}: raise "
-                          f"test.strain_rate, lower test.axial_strain or raise test.max_steps")
-    inertial = t.strain_rate * r_mean * math.sqrt(m.density / t.confining_pressure)
+        raise ConfigError(f"{key}: the shear plans {steps:.3g} steps (dt {dt:.3g} s), more than "
+                          f"test.max_steps = {t.max_steps}: raise the strain rate, lower the "
+                          f"strains or raise test.max_steps")
+    inertial = rate * r_mean * math.sqrt(m.density / t.confining_pressure)
     if inertial > MAX_INERTIAL_NUMBER and not t.allow_dynamic:
-        raise ConfigError(f"test.strain_rate = {t.strain_rate!r}: inertial number "
+        raise ConfigError(f"{key}: a strain rate of {rate!r} /s gives an inertial number "
                           f"{inertial:.3g} > {MAX_INERTIAL_NUMBER:g}, a dynamic test, not a "
                           f"quasi-static one: lower the rate or set test.allow_dynamic = true")
+    stress = max(peak_stress(t, stages), config.prepare.expand_stress)
+    overlap = law.overlap_ratio(m, stress)
+    if overlap > MAX_OVERLAP_RATIO:
+        raise ConfigError(f"test.confining_pressure = {t.confining_pressure!r}: at {stress:.3g} "
+                          f"Pa the mean contact overlaps {overlap:.3g} of the radius, more than "
+                          f"{MAX_OVERLAP_RATIO:g}: this material is too soft for that stress "
+                          f"(stiffer grains or a lower stress)")
 
 
 class PhaseBudgetError(RuntimeError):
@@ -302,8 +319,8 @@ class Triaxial:
         control = self.expansion_control()
         if control.growth_cap > 0.0:
             # the cap reads the cell's stiffness at each growth: a fresh one, every step (a
-            # held one, up to 4 steps old, let the quick cell grow denser and stronger on
-            # two seeds: docs/performance.md)
+            # held one, up to 4 steps old, let the quick cell grow denser and stronger:
+            # docs/periodic.md "How it works")
             sim.cell_stiffness_interval = 1
         if not resume:
             self.phase = EXPAND
@@ -421,8 +438,7 @@ class Triaxial:
         strain = c.output.strain_interval
         if c.test.mode == "cyclic" and c.test.cyclic_control == "strain":
             strain = min(strain, c.test.cyclic_amplitude / 50.0)
-        rate = max((abs(rule.value) for stage in self.stages for rule in stage.axes
-                    if rule.kind == "rate"), default=c.test.strain_rate)
+        rate = shear_rate(c.test, self.stages)
         interval = max(1, min(c.output.record_interval, int(strain / (rate * self.sim.dt))))
         check = interval
         if any(stage.until in STRESS_CONDITIONS for stage in self.stages):
@@ -463,8 +479,7 @@ class Triaxial:
         c = self.config
         sim = self.sim
         limit = c.test.axial_strain
-        steps_total = int(math.ceil(planned_strain(c.test, self.stages) / (c.test.strain_rate
-                                                                           * sim.dt)
+        steps_total = int(math.ceil(planned_steps(c.test, self.stages, sim.dt)
                                     + c.test.rate_ramp_steps))
         if not resume:
             self.phase = SHEAR
@@ -477,7 +492,8 @@ class Triaxial:
             sim.mark_shear_start()
             self.record()
             log.info("shear: %s, %d stage(s), at %g 1/s: about %d steps, a row every %d",
-                     c.test.mode, len(self.stages), c.test.strain_rate, steps_total, interval)
+                     c.test.mode, len(self.stages), shear_rate(c.test, self.stages),
+                     steps_total, interval)
         loop = self.loop
         self._shear_from = (sim.step_count, time.perf_counter())
         while True:
@@ -518,8 +534,25 @@ class Triaxial:
         self._end_line()
         log.info("shear: done at step %d, axial strain %.4f", sim.step_count, strain)
 
+    def continue_shear(self, lines: list[str]) -> None:
+        """Shear on with the stages of ``lines`` (docs/protocols.md) after the shear ended:
+        they follow the last stage (its controls are the first line's defaults), strains
+        count from the start of the shear, and test.axial_strain still ends it."""
+        if self.phase not in (SHEAR, FINISHED) or "stage" not in self.loop:
+            raise ConfigError("continue_shear: the test has not sheared yet (call shear first)")
+        first = len(self.stages)
+        self.stages = self.stages + parse_stages(lines, self.stages[-1])
+        self.phase = SHEAR
+        self.loop["stage"] = first
+        self.loop["stage_start"] = self.sim.step_count
+        self.begin_stage(first)
+        self.shear(resume=True)
+        self.phase = FINISHED
+
     def after_record(self) -> None:
-        """Frames and checkpoints that are due at this record (collective)."""
+        """A stop request from any rank (warpdem/stop.py), then the frames and checkpoints
+        that are due at this record (collective)."""
+        stop.check(self.comm)
         self.frame()
         if self.checkpoints is not None:
             self.checkpoints.maybe_write(self)
@@ -572,7 +605,8 @@ class Triaxial:
         n = sim.global_count()
         r_mean = self.info["radius_mean"]
         box = np.asarray(self.info["box_initial"])
-        numbers = dimensionless_numbers(c, r_mean, float(np.min(box)))
+        numbers = dimensionless_numbers(c, r_mean, float(np.min(box)),
+                                        shear_rate(c.test, self.stages))
         contacts_per_volume = 0.5 * self.info["coordination_number_initial"] * n / float(
             np.prod(box))
         chang_e = chang_nu = stiffness_number = e_over_y = None
@@ -583,7 +617,7 @@ class Triaxial:
             stiffness_number = numbers["stiffness_number"]
             e_over_y = values["young_modulus"] / c.material.young_modulus
         summary = {
-            "mode": c.test.mode, "drainage": c.test.drainage,
+            "status": "finished", "mode": c.test.mode, "drainage": c.test.drainage,
             "confining_pressure": c.test.confining_pressure,
             "stages_completed": self.info.get("stages_completed"),
             "stages": len(self.stages), "particles": n, "ranks": self.comm.size,

@@ -14,7 +14,7 @@ import math
 
 import warp as wp
 
-from warpdem.contact.model import ContactLaw
+from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
     SpringHistory,
@@ -88,9 +88,18 @@ def time_step(material, r_min: float, dt_factor: float) -> float:
     return dt_factor * rayleigh
 
 
+def overlap_ratio(material, stress: float) -> float:
+    """u / R of equal spheres under the mean contact force f at ``stress`` [Pa]: from
+    f = 4/3 E* sqrt(R/2) u^1.5 (R* = R / 2), u / R = (3 sqrt(2) f / (4 E* R^2))^(2/3)."""
+    force = MEAN_FORCE_FACTOR * stress  # f / R^2
+    return (3.0 * math.sqrt(2.0) * force / (4.0 * moduli(material)[0])) ** (2.0 / 3.0)
+
+
 LAW = ContactLaw(
     name="hertz_mindlin", doc=__doc__, history=SPRING_HISTORY, history_type=SpringHistory,
     params_type=HertzMindlinParams,
     pair=spring_pair(hertz_stiffness), forces=spring_forces(hertz_stiffness), wall=hertz_wall,
     check=check, build_params=build_params, time_step=time_step,
-    stiffness_scale=lambda material, r_mean: moduli(material)[2] * r_mean)
+    stiffness_scale=lambda material, r_mean: moduli(material)[2] * r_mean,
+    overlap_ratio=overlap_ratio)
+

@@ -9,7 +9,7 @@ import warp as wp
 
 from warpdem.contact.laws import normal_stiffness
 from warpdem.contact.linear_walk import scatter_entries, wall_rows
-from warpdem.contact.model import ContactLaw
+from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
     SpringHistory,
@@ -76,6 +76,8 @@ LAW = ContactLaw(
     pair=spring_pair(linear_stiffness), forces=spring_forces(linear_stiffness),
     wall=linear_wall, check=check, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: material.young_modulus * r_mean,
+    # u / R = f / (k_n R) with k_n = Y R for equal spheres (paper eq. 4)
+    overlap_ratio=lambda material, stress: MEAN_FORCE_FACTOR * stress / material.young_modulus,
     mean_pair_stiffness=lambda material, r_mean: (material.young_modulus * r_mean,
                                                   material.stiffness_ratio),
     native_scatter=scatter_entries(LinearParams), native_walls=wall_rows(LinearParams))

@@ -19,16 +19,24 @@ warpdem/contact/registry.py) declares:
     the stored tangential force of entry k from the branch vector (diagnostics, VTU);
   - ``wall(radius, overlap, params)`` -> wp.vec2d: (normal force [N], tangent stiffness
     dF/du [N/m]) of a sphere on a frictionless plane (walls and the servo's stiffness sum);
-- its time step scale (``time_step``, multiplied by run.dt_factor) and the typical wall
-  stiffness that sets the fixed-point resolution of the wall stiffness sums.
+- its time step scale (``time_step``, multiplied by run.dt_factor), the typical wall
+  stiffness that sets the fixed-point resolution of the wall stiffness sums, and the mean
+  overlap a stress makes (``overlap_ratio``).
 """
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import warp as wp
 
 from warpdem.types import Real, Vec3
+
+
+MEAN_FORCE_FACTOR = 4.0 * math.pi / ((1.0 - 0.4) * 4.0)
+"""f / (p R^2) of the mean normal force f [N] of equal spheres of radius R under a mean
+stress p [Pa], from the Love-Weber mean stress p = Z N f (2R) / (6V) with N / V = (1 - n) /
+(4/3 pi R^3), at coordination Z = 4 and porosity n = 0.4: f = 4 pi p R^2 / ((1 - n) Z)."""
 
 
 @dataclass(frozen=True)
@@ -89,6 +97,10 @@ class ContactLaw:
     """time_step(material, r_min) -> the critical step scale [s] (times run.dt_factor)."""
     stiffness_scale: Callable
     """stiffness_scale(material, r_mean) -> a typical wall stiffness [N/m]."""
+    overlap_ratio: Callable
+    """overlap_ratio(material, stress) -> the mean overlap over the radius [-] of two equal
+    spheres carrying the mean contact force under a mean stress [Pa] (MEAN_FORCE_FACTOR):
+    the planned stress a material can carry is checked with it before a run."""
     mean_pair_stiffness: Callable | None = None
     """mean_pair_stiffness(material, r_mean) -> (k_n [N/m], k_s / k_n [-]) of two spheres of
     the mean radius, for Chang's model and E / Y (None: not a linear spring law)."""

@@ -18,14 +18,14 @@ which never changes results: it is a superset of the contacts and history is mat
 
 import dataclasses
 import json
-import os
+import math
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from warpdem.config import ConfigError
-from warpdem.io.outdir import config_hash
+from warpdem.io.outdir import atomic_path, config_hash
 from warpdem.neighbor.pairs import CARRIED
 from warpdem.parallel.domain import EXCHANGE_FIELDS
 from warpdem.parallel.reduce import gather_by_pid
@@ -82,18 +82,20 @@ class Checkpointer:
             self.next_step = (step // self.interval + 1) * self.interval
 
     def write(self, test) -> None:
-        """Write checkpoint.h5 and results.h5 (collective; rank 0 writes)."""
+        """Write checkpoint.h5 and results.h5 (collective; rank 0 writes; an OutputError on
+        every rank when they cannot be written, the previous checkpoint left whole)."""
+        from warpdem.io.outdir import rank0_writes
+
+        data = capture(test)
+        final = test.final_state()
+        rank0_writes(self.comm, lambda: self._write(test, data, final))
+
+    def _write(self, test, data: dict, final: dict) -> None:
         import h5py
 
         from warpdem.io import results
 
-        data = capture(test)
-        final = test.final_state()
-        if self.comm.rank != 0:
-            return
-        path = self.directory / "checkpoint.h5"
-        tmp = self.directory / "checkpoint.h5.tmp"
-        with h5py.File(tmp, "w") as f:
+        with atomic_path(self.directory / "checkpoint.h5") as tmp, h5py.File(tmp, "w") as f:
             f.attrs["format"] = FORMAT
             f.attrs["version"] = VERSION
             f.attrs["config"] = self.config_text
@@ -110,7 +112,6 @@ class Checkpointer:
             for name, values in data["series"].items():
                 group.create_dataset(name, data=values)
             f.attrs["complete"] = True
-        os.replace(tmp, path)
         results.write_results(self.directory / "results.h5", data["series"], final, self.attrs)
 
 
@@ -156,12 +157,14 @@ def read_checkpoint(directory: Path) -> dict:
 
 
 def _self_check(data: dict, path: Path) -> None:
-    """ConfigError unless the checkpoint's parts agree: config text and its hash, the
-    particle count and pid set (0..N-1) of every particle array, the configured particle
-    count, the walls, the particles inside them, and the phase."""
+    """ConfigError unless the checkpoint's parts agree and hold valid values: config text and
+    its hash, the particle count and pid set (0..N-1) of every particle array, finite
+    particle fields with positive radius, mass and inertia, the configured particle count,
+    the phase, the material (its own checks), a finite positive dt and a finite step state,
+    the walls and the particles inside them."""
     import tomllib
 
-    from warpdem.config import build_config
+    from warpdem.config import MaterialConfig, build_config
 
     def fail(what: str) -> None:
         raise ConfigError(f"--resume {str(path)!r}: damaged checkpoint: {what}")
@@ -177,6 +180,12 @@ def _self_check(data: dict, path: Path) -> None:
     for name, values in part.items():
         if len(values) != n:
             fail(f"particle field {name!r} has {len(values)} rows, not {n}")
+        if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
+            bad = int(np.sum(~np.isfinite(values).reshape(n, -1).all(axis=1)))
+            fail(f"particle field {name!r} has non-finite values in {bad} rows")
+    for name in ("radius", "mass", "inertia"):
+        if name in part and not np.all(part[name] > 0):
+            fail(f"particle field {name!r} has {int(np.sum(~(part[name] > 0)))} values <= 0")
     if not config.sample.packing_file and config.sample.particles != n:
         fail(f"{n} particles, but its settings generate sample.particles = "
              f"{config.sample.particles}")
@@ -187,6 +196,16 @@ def _self_check(data: dict, path: Path) -> None:
     if state["material"]["contact_law"] != config.material.contact_law:
         fail(f"its particles ran the {state['material']['contact_law']!r} contact law, its "
              f"settings say {config.material.contact_law!r}")
+    try:
+        MaterialConfig(**state["material"])
+    except (ConfigError, TypeError) as error:
+        fail(f"its material: {error}")
+    dt = state["dt"]
+    if not (isinstance(dt, float) and math.isfinite(dt) and dt > 0):
+        fail(f"time step {dt!r}")
+    numbers = [v for v in state["step_state"].values() if isinstance(v, float)]
+    if not all(math.isfinite(v) for v in numbers):
+        fail("non-finite values in its step state")
     lower = np.asarray(state["walls"]["lower"])
     upper = np.asarray(state["walls"]["upper"])
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))

@@ -4,16 +4,18 @@ results.h5 layout:
 - ``series/<name>``: one dataset per recorded quantity, one row per record (docs/results.md);
 - ``final/<field>``: pid-sorted particle arrays at the end (pid, position, velocity,
   angular_velocity, radius);
-- attributes: ``config`` (resolved TOML), ``warpdem_version``, ``warp_version``, ``ranks``.
+- attributes: ``config`` (resolved TOML), ``warpdem_version``, ``warp_version``, ``versions``
+  (JSON: the dependencies' versions, ``versions``), ``ranks``, and a triax run's ``run_id``.
 Files are written to a temporary name and renamed, so a reader never sees a half file.
 """
 
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
+
+from warpdem.io.outdir import atomic_path
 
 CURVE_COLUMNS = ["step", "time", "phase", "stage", "axial_strain", "volumetric_strain",
                  "stress_xx",
@@ -21,12 +23,32 @@ CURVE_COLUMNS = ["step", "time", "phase", "stage", "axial_strain", "volumetric_s
                  "coordination_number", "unbalanced_force"]
 
 
+def versions() -> dict:
+    """The versions of warpdem's dependencies in this process (``info``, results.h5)."""
+    from importlib.metadata import version
+
+    from mpi4py import MPI
+
+    names = {"warp": "warp-lang", "numpy": "numpy", "mpi4py": "mpi4py", "h5py": "h5py",
+             "meshio": "meshio", "matplotlib": "matplotlib"}
+    return {key: version(name) for key, name in names.items()} | {
+        "mpi": MPI.Get_library_version().splitlines()[0].strip()}
+
+
+def run_attrs(config_text: str, ranks: int) -> dict:
+    """results.h5's attributes of a run of ``config_text`` on ``ranks`` ranks."""
+    from warpdem import __version__
+
+    found = versions()
+    return {"config": config_text, "warpdem_version": __version__,
+            "warp_version": found["warp"], "versions": json.dumps(found), "ranks": ranks}
+
+
 def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> None:
     """Write results.h5 atomically."""
     import h5py
 
-    tmp = path.with_suffix(".h5.tmp")
-    with h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         group = f.create_group("series")
         for name, values in series.items():
             group.create_dataset(name, data=np.asarray(values))
@@ -36,7 +58,6 @@ def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> 
                 group.create_dataset(name, data=np.asarray(values))
         for key, value in attrs.items():
             f.attrs[key] = value
-    os.replace(tmp, path)
 
 
 def read_results(path: Path) -> tuple[dict, dict, dict]:
@@ -59,14 +80,12 @@ def read_attrs(path: Path) -> dict:
 
 def write_curves(path: Path, series: dict) -> None:
     """curves.csv: the main curves, one row per record."""
-    tmp = path.with_suffix(".csv.tmp")
     columns = [np.asarray(series[name]) for name in CURVE_COLUMNS]
-    with open(tmp, "w") as f:
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
         f.write(",".join(CURVE_COLUMNS) + "\n")
         for row in zip(*columns):
             f.write(",".join(repr(float(v)) if not isinstance(v, np.integer) else str(v)
                              for v in row) + "\n")
-    os.replace(tmp, path)
 
 
 def plain(value):
@@ -85,17 +104,20 @@ def plain(value):
 
 def write_json(path: Path, data: dict) -> None:
     """JSON with NaN written as null."""
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(plain(data), indent=2) + "\n")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(plain(data), indent=2) + "\n")
 
 
 def write_outputs(test, out: Path, summary: dict | None, attrs: dict) -> None:
     """results.h5, curves.csv and, for a finished test, summary.json and plots (collective:
     gathers the final state; rank 0 writes)."""
+    from warpdem.io.outdir import rank0_writes
+
     final = test.final_state() if test.sim is not None else None
-    if test.comm.rank != 0:
-        return
+    rank0_writes(test.comm, lambda: _write_outputs(test, out, summary, attrs, final))
+
+
+def _write_outputs(test, out: Path, summary: dict | None, attrs: dict, final) -> None:
     out.mkdir(parents=True, exist_ok=True)
     series = test.recorder.series()
     write_results(out / "results.h5", series, final, attrs)
@@ -103,7 +125,7 @@ def write_outputs(test, out: Path, summary: dict | None, attrs: dict) -> None:
         write_curves(out / "curves.csv", series)
     if summary is not None:
         write_json(out / "summary.json", summary)
-        if test.config.output.plots:
+        if test.config.output.plots and summary["status"] == "finished":
             from warpdem.analysis import shear_curves
             from warpdem.io.plots import write_plots
 

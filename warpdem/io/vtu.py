@@ -22,6 +22,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from mpi4py import MPI
 
+from warpdem.io.outdir import atomic_path
+
 
 VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64",
              np.dtype(np.int32): "Int32"}
@@ -47,10 +49,9 @@ def _pvtu(path: Path, pieces: list[str], point_data: dict, cell_data: dict) -> N
 def _pvd(path: Path, frames: list[tuple[float, str]]) -> None:
     rows = "".join(f'<DataSet timestep="{t!r}" part="0" file={quoteattr(f)}/>\n'
                    for t, f in frames)
-    tmp = path.with_suffix(".pvd.tmp")
-    tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-                   f"<Collection>\n{rows}</Collection>\n</VTKFile>\n")
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                       f"<Collection>\n{rows}</Collection>\n</VTKFile>\n")
 
 
 def _schema(data: dict) -> dict:
