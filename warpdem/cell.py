@@ -32,8 +32,8 @@ contact stress that drives its servo (docs/periodic.md).
   F_i is zero, so c only keeps the terms small). The first sum is taken per owned sphere by
   the leapfrog kernel (it reads F_i and x_i anyway), the second by the owned row of the pair's
   lower-pid sphere in the force kernel (the pairs through a face: a few percent), which also
-  sums the stiffness terms; a per-pair stress sum cost the force kernel about 0.3 ms per step
-  on 10,000 spheres (docs/performance.md). Only contact forces may enter F_i: the cell has no
+  sums the stiffness terms (a per-pair stress sum made the force kernel much slower:
+  docs/performance.md "The cell's sums"). Only contact forces may enter F_i: the cell has no
   walls and no body force. All sums are int64 fixed point (exact and order-free, like the
   wall sums), so the servo is bit-identical on any rank count. The servo reads the cell as
   six walls with force sigma_ii A_i and stiffness 2 K_i A_i / L_i,
@@ -45,10 +45,9 @@ contact stress that drives its servo (docs/periodic.md).
   ``globUpdate`` = 5 steps): those steps launch contact kernels generated with these sums
   (warpdem/contact/kernels.py ``kernels_for``), the others kernels without their code; the
   off-diagonal stress only where asked (``Cell.shear_wanted``,
-  ``Simulation.cell_shear_stress``: no control or record reads it today). In the contact
-  kernel's loop the stiffness code alone cost about 20 us and with the touching count about
-  90 us of a 1.8 ms launch on 10,000 spheres, even on the steps it did not run; the
-  off-diagonal sums cost the leapfrog about 70 us (docs/performance.md).
+  ``Simulation.cell_shear_stress``: no control or record reads it): code for these sums in
+  the contact kernel's loop costs even on the steps it does not run, and the off-diagonal
+  sums cost the leapfrog (docs/performance.md "The cell's sums").
 """
 
 import numpy as np

@@ -4,7 +4,7 @@
 and arrays to zero, in order. On the CPU they are captured once into a Warp CPU graph
 (``wp.ScopedCapture``; capturing runs nothing) and ``launch()`` replays the graph: one Python
 call instead of one per operation, each of which costs a few microseconds of argument packing
-(docs/performance.md, "Launch overhead"). The operations and their order are the same either
+(docs/performance.md "Launch overhead"). The operations and their order are the same either
 way, so are the bits. Elsewhere (CUDA) the operations run one by one, as recorded launches.
 A Replay reads its arrays' memory at each launch; what it holds fixed is what a recorded launch
 holds fixed (the arrays themselves, the launch size, the scalar arguments), so it is made again

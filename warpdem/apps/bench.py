@@ -29,7 +29,7 @@ def bench_config(particles: int, packing: str | None, device: str, seed: int,
 
 
 MAX_TILED_PARTICLES = 20_000_000
-"""Largest tiled sample (about 1.1 kB of arrays per particle: docs/performance.md)."""
+"""Largest tiled sample (about 1.1 kB of arrays per particle: docs/performance.md "Tiles")."""
 
 
 def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, device: str,

@@ -57,7 +57,8 @@ from warpdem.types import Real, Vec3
 
 ENTRIES_PER_THREAD = wp.constant(64)
 """Consecutive entries one thread of the scatter kernel walks (the CPU runs its threads in
-order, so any count gives the same adds; 32-256 were about equally fast, docs/performance.md)."""
+order, so any count gives the same adds; 32-256 were about equally fast: docs/performance.md
+"Branches")."""
 
 
 WALL_ROWS_PER_THREAD = wp.constant(1024)
@@ -186,8 +187,8 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
     def to_image(d: Vec3, code: int, cell: Cell) -> Vec3:
         """d = x_b - x_a plus the image offset (k_b - k_a) L of a pair through a face (code
         not SAME_IMAGE), d itself otherwise: no zero offset is added (that add would change
-        no value, only a -0.0 into +0.0, yet it cost the cell's contact kernel about 50 us
-        per step on 10,000 spheres, docs/performance.md)."""
+        no value, only a -0.0 into +0.0, yet it slowed the cell's contact kernel:
+        docs/performance.md "The cell's sums")."""
         if wp.static(periodic):
             if code != SAME_IMAGE:
                 return d + image_shift(code, cell.motion[0])
@@ -249,7 +250,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         after a few entries, was close to random and so mispredicted, like whether an entry
         touches; each entry's row, partner and branch vector are loaded while the entry
         before it is evaluated, so after a mispredicted touching test they are on their way
-        (docs/performance.md)."""
+        (docs/performance.md "Branches")."""
         k0 = wp.tid() * ENTRIES_PER_THREAD
         k1 = wp.min(k0 + ENTRIES_PER_THREAD, entry_count)
         a_next = entry_row[k0]

@@ -42,7 +42,7 @@ def capped(vector: Vec3, limit: Real) -> Vec3:
 
     Both values are computed and one is selected (``wp.where``), with no branch: whether a
     contact slides is close to random from one pair to the next, and the mispredicted branch
-    cost more than the scaling (docs/performance.md). Same values as the branch.
+    cost more than the scaling (docs/performance.md "Branches"). Same values as the branch.
     """
     magnitude = wp.length(vector)
     slides = magnitude > limit and magnitude > Real(0.0)

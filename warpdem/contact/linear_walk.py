@@ -3,9 +3,9 @@ four touching entries at a time in SIMD lanes, and its wall pass (``wall_rows``)
 
 The law is warpdem/contact/linear.py's normal spring with the springs of
 warpdem/contact/springs.py. Warp's CPU code generation never packs one thread's work across
-pairs, and SIMD through ``wp.vec4d`` lanes was 2.4-2.6 times slower than scalar code
-(docs/performance.md), so this walk is written once more in C++ with the compiler's vector
-types (``vector_size(32)``: four float64 lanes, AVX2 on x86-64, any other target split by the
+pairs, and SIMD through ``wp.vec4d`` lanes was slower than scalar code (docs/performance.md
+"Native walk"), so this walk is written once more in C++ with the compiler's vector types
+(``vector_size(32)``: four float64 lanes, AVX2 on x86-64, any other target split by the
 compiler; the shared lane operations are in warpdem/simd.py). It gives the same bits as the
 Warp scatter kernel of the same law:
 
@@ -38,8 +38,8 @@ The wall pass does what ``scatter_walls`` of warpdem/contact/kernels.py does wit
 ``linear_wall`` (warpdem/contact/linear.py), row after row in plain C: the same early test,
 the walls 0..5 in order, each touching wall's push added to the row's sum as a whole 3-vector
 (its zero components too, which can turn a -0.0 into +0.0 as Warp's vector add does), the
-sum added to the force when not zero, and the same rounded integers to the wall sums. Warp's
-kernel spent about 6 ns a row on this (docs/performance.md).
+sum added to the force when not zero, and the same rounded integers to the wall sums (faster
+than Warp's kernel: docs/performance.md "Native walk").
 
 ``tests/test_contact.py`` checks the bits against the Warp kernels, with and without rolling,
 twisting and the plastic rolling cap, and ``tests/test_periodic.py`` in a deforming cell with
@@ -138,8 +138,8 @@ _BODY = r"""
         v4 distance = vlength(d);
         // requested now (no effect on values): the partners' positions and radii and the
         // history blocks of the entries 32 ahead, and what pass 2 reads and adds of these
-        // partners (docs/performance.md: on samples larger than the caches the walk waited
-        // for them)
+        // partners (on samples larger than the caches the walk waited for them:
+        // docs/performance.md "Prefetch")
         for (int l = 0; l < 4; ++l) {
             int ahead = k + 32 + l < entries ? k + 32 + l : entries - 1;
             __builtin_prefetch(X + 3 * partner[ahead]);
@@ -330,7 +330,8 @@ _BODY = r"""
 
 _SNIPPET = native_snippet(
     # the body inlined three times, each with its flags constant (so the walled walk holds
-    # none of the cell's code; the flags as runtime tests cost it 5 %, docs/performance.md)
+    # none of the cell's code; the flags as runtime tests slowed it: docs/performance.md
+    # "Native walk")
     "auto walk = [&](const bool periodic, const bool stiffness) __attribute__((always_inline)) {"
     + _BODY + "};\n"
     "if (variant == 0) walk(false, false);\n"

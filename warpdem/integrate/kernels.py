@@ -15,12 +15,10 @@ from warpdem.types import Real, Vec3
 
 def _cpu_compiler_flags() -> str:
     """Warp's CPU flags (``wp.config.cpu_compiler_flags``; None means host features with
-    LLVM's defaults) plus ``-fno-slp-vectorize``. With LLVM's SLP vectoriser, which packs
-    pairs of this kernel's scalar float64 operations into 2-wide ones, the leapfrog of the
-    10,000-sphere bench took 215-234 us per step in some processes and 406-550 us in others
-    (every process that restored the saved sample, one fresh bench run of three; the cause
-    was not isolated), without it 200-245 us in every process measured (docs/performance.md).
-    It changes no result: the same IEEE operations either way."""
+    LLVM's defaults) plus ``-fno-slp-vectorize``: with LLVM's SLP vectoriser, which packs
+    pairs of this kernel's scalar float64 operations into 2-wide ones, the leapfrog ran about
+    twice as slow in some processes, the cause not isolated (docs/performance.md "Compile
+    flags"). It changes no result: the same IEEE operations either way."""
     flags = wp.config.cpu_compiler_flags
     return ("-march=native" if flags is None else flags) + " -fno-slp-vectorize"
 

@@ -108,7 +108,7 @@ def build_verlet_list(
     for z in range(wp.max(cz - 1, 0), wp.min(cz + 1, grid.nz - 1) + 1):
         for y in range(wp.max(cy - 1, 0), wp.min(cy + 1, grid.ny - 1) + 1):
             # the cells x_lo..x_hi of one row of the grid are consecutive in cell_items: one
-            # run of candidates instead of three (a quarter less build time, docs/performance.md)
+            # run of candidates instead of three (docs/performance.md "List build")
             first = (z * grid.ny + y) * grid.nx
             q_end = cell_start[first + x_hi] + cell_count[first + x_hi]
             for q in range(cell_start[first + x_lo], q_end):

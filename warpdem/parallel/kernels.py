@@ -2,7 +2,7 @@
 of rows to and from one contiguous float64 buffer of 9 values per row, or copy them row to row
 for ghosts a rank sends to itself. On the CPU the pack and the unpack run as native loops of
 plain copies (``record_pack``, ``record_unpack``): a Warp thread per row costs several times the
-copy (docs/performance.md, "Launch overhead")."""
+copy (docs/performance.md "Launch overhead")."""
 
 import warp as wp
 

@@ -52,7 +52,7 @@ SERVOED = (AxisControl.STRESS, AxisControl.MEAN_STRESS, AxisControl.B_VALUE)
 """Controls moved by the stress servo."""
 
 # the members ``advance`` compares with at every step, as module names (an enum member's
-# lookup through its class costs about 0.1 us)
+# lookup through its class is slower: docs/performance.md "Host work")
 _STRAIN_RATE, _VOLUME = AxisControl.STRAIN_RATE, AxisControl.VOLUME
 _MEAN_STRESS, _B_VALUE = AxisControl.MEAN_STRESS, AxisControl.B_VALUE
 
@@ -165,8 +165,9 @@ class WallServo:
         (Arithmetic on Python floats, read from the arrays once and written back once, with
         the three axes and the clamp written out: the same IEEE operations as numpy's on these
         few numbers, at a fraction of numpy's per-call and per-index cost and of a loop's or a
-        comprehension's, which a step pays every time (docs/performance.md). The exponential
-        stays numpy's, so its last bit cannot differ from the one earlier runs used.)"""
+        comprehension's, which a step pays every time: docs/performance.md "Host work"). The
+        exponential stays numpy's, so its last bit cannot differ from the one earlier runs
+        used.)"""
         lower, upper = self.lower.tolist(), self.upper.tolist()
         lx, ly, lz = lengths = [upper[0] - lower[0], upper[1] - lower[1], upper[2] - lower[2]]
         areas = (ly * lz, lx * lz, lx * ly)
