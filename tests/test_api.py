@@ -13,6 +13,8 @@ import warpdem.api as dem
 from cli_helpers import MPIEXEC, run_cli
 from warpdem.io.results import read_results
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = {"test.axial_strain": 0.01}
 

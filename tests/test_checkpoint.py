@@ -8,6 +8,8 @@ import pytest
 
 from restart_helpers import TINY, assert_same_results, run_killed
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 CLI = [sys.executable, "-m", "warpdem", "triax"]
 
 

@@ -6,6 +6,8 @@ import pytest
 
 from cli_helpers import run_cli
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 
 @pytest.mark.parametrize("assignment, fragment", [
     ("sample.radius_mean=-1e-4", "sample.radius_mean = -0.0001: must be a positive radius"),
@@ -134,10 +136,9 @@ growth (the paper preset's 10 kPa expansion did not settle with Hertz contacts,
 docs/triaxial.md)."""
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("law", ["linear", "hertz_mindlin"])
 def test_quick_preset_runs_with_each_law(tmp_path, law):
-    """A quick-preset compression through the CLI with each contact law (1-2 min each)."""
+    """A quick-preset compression through the CLI with each contact law."""
     settings = HERTZ_QUICK if law == "hertz_mindlin" else []
     result = run_cli("triax", "--preset", "quick", "--output-dir", str(tmp_path), *settings)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -16,6 +16,8 @@ import pytest
 from cli_helpers import MPIEXEC, one_error_line, run_cli
 from restart_helpers import assert_same_results
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 SHORT = ["--preset", "tiny", "--set", "test.axial_strain=0.01"]
 STAGE = 'test.stages=["x=stress:1e5 y=stress:1e5 {z} until={until}"]'
 

@@ -12,6 +12,8 @@ import pytest
 
 from warpdem.io.results import read_results
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT = 420
 HERTZ_TINY = ["--set", "material.contact_law=hertz_mindlin", "--set",

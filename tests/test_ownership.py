@@ -14,6 +14,8 @@ import pytest
 from cli_helpers import one_error_line, run_cli, snapshot
 from warpdem.config import config_to_toml, load_config
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 SHORT = ["--preset", "tiny", "--set", "test.axial_strain=0.01"]
 SWEEP = ["sweep", *SHORT, "--vary", "material.friction_angle_deg=20,30"]
 

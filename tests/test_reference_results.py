@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 ROOT = Path(__file__).resolve().parent.parent
 _spec = importlib.util.spec_from_file_location("regen_reference",
                                                ROOT / "scripts" / "regen_reference.py")

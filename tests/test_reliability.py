@@ -13,6 +13,8 @@ import pytest
 from cli_helpers import one_error_line, run_cli, snapshot
 from warpdem.packing import write_packing
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 SHORT = ["--preset", "tiny", "--set", "test.axial_strain=0.01"]
 
 

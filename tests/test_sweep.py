@@ -11,6 +11,8 @@ from warpdem.apps.sweep import mohr_envelope, parse_vary, plan
 from warpdem.config import ConfigError
 from restart_helpers import assert_same_results
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 CLI = [sys.executable, "-m", "warpdem"]
 BASE = ["--preset", "tiny", "--set", "test.axial_strain=0.02"]
 

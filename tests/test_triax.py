@@ -14,6 +14,8 @@ from warpdem.config import load_config
 from warpdem.io.results import CURVE_COLUMNS, read_results
 from restart_helpers import assert_same_results
 
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 SUMMARY_KEYS = ["mode", "confining_pressure", "particles", "ranks", "steps", "wall_time_s",
                 "porosity_initial", "young_modulus", "young_modulus_50", "poisson_ratio",
                 "peak_friction_angle_deg", "dilatancy_angle_deg", "inertial_number",

@@ -5,6 +5,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
