@@ -271,14 +271,21 @@ def test_global_damping_removes_energy_as_predicted(damping):
     assert v[0] > 0
 
 
+HERTZ = {"contact_law": "hertz_mindlin", "shear_modulus": 4.0e7, "poisson_ratio": 0.25}
+"""Hertz-Mindlin grains about as stiff as the linear law's Y at these overlaps."""
+
+
 @pytest.mark.parametrize("material", [
     {},
     {"friction_angle_deg": 30.0, "stiffness_ratio": 0.5, "rolling_stiffness": 0.3},
     {"friction_angle_deg": 30.0, "stiffness_ratio": 0.5, "rolling_stiffness": 0.3,
      "rolling_plastic_coefficient": 0.05, "twisting_stiffness": 0.2},
+    HERTZ,
+    HERTZ | {"friction_angle_deg": 30.0, "rolling_stiffness": 0.3,
+             "rolling_plastic_coefficient": 0.05, "twisting_stiffness": 0.2},
 ])
 def test_native_walk_gives_the_warp_walk_bits(material):
-    """The linear law's native walk (warpdem/contact/linear_walk.py, four entries per SIMD
+    """Each spring law's native walk (warpdem/contact/spring_walk.py, four entries per SIMD
     group) and the Warp scatter kernel, each stepping the same jostling cloud: positions,
     velocities, spins and every pair's history bit for bit at every 10th step, while contacts
     form, slide, roll and open (the native walk must make no rounding of its own)."""
@@ -318,8 +325,9 @@ def test_native_walk_gives_the_warp_walk_bits(material):
     assert min(len(t) for t in touching) > 100 and opened > 5 and part_filled > 0
 
 
-def test_native_wall_pass_gives_the_warp_wall_pass_bits():
-    """The linear law's native wall pass (warpdem/contact/linear_walk.py ``wall_rows``) and
+@pytest.mark.parametrize("law", [{}, HERTZ])
+def test_native_wall_pass_gives_the_warp_wall_pass_bits(law):
+    """Each spring law's native wall pass (warpdem/contact/spring_walk.py ``wall_rows``) and
     the Warp ``scatter_walls``, each stepping the same jostling cloud in a box whose walls
     press into it (spheres on faces, edges and corners: one, two and three walls at once):
     positions, velocities, spins and the 18 exact wall sums bit for bit at every 10th step,
@@ -334,7 +342,7 @@ def test_native_wall_pass_gives_the_warp_wall_pass_bits():
     # the outer spheres overlap them, by up to 0.13 r
     lower, upper = np.full(3, -0.95 * r), np.full(3, 8.0 * r + 0.95 * r)
     sims = [scene(positions, radii, young=Y, lower=lower, upper=upper, velocities=velocities,
-                  friction_angle_deg=30.0, stiffness_ratio=0.5) for _ in range(2)]
+                  friction_angle_deg=30.0, stiffness_ratio=0.5, **law) for _ in range(2)]
     native, warp = sims
     warp.kernels = dataclasses.replace(warp.kernels, scatter_walls_native=None)
     contacts, walls_touched = [], []

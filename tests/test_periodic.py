@@ -202,8 +202,10 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)
 
 
-def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
-    """The linear law's native walk (warpdem/contact/linear_walk.py) and the Warp scatter
+@pytest.mark.parametrize("law", [{}, {"contact_law": "hertz_mindlin", "shear_modulus": 4.0e7,
+                                      "poisson_ratio": 0.25}])
+def test_native_walk_in_a_cell_gives_the_warp_walk_bits(law):
+    """Each spring law's native walk (warpdem/contact/spring_walk.py) and the Warp scatter
     kernel, each stepping the same jittered lattice packed through every face, some spheres
     stored a cell length away, while the cell shortens at a set rate (the affine velocity
     D d) and sums its off-diagonal stress: positions, velocities, spins, every pair's history
@@ -218,7 +220,7 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits():
     spins = rng.uniform(-50.0, 50.0, positions.shape)
     sims = [scene(positions, radii, **CELL, velocities=velocities, angular_velocities=spins,
                   friction_angle_deg=30.0, stiffness_ratio=0.5, rolling_stiffness=0.3,
-                  rolling_plastic_coefficient=0.05, twisting_stiffness=0.2)
+                  rolling_plastic_coefficient=0.05, twisting_stiffness=0.2, **law)
             for _ in range(2)]
     native, warp = sims
     warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)

@@ -40,12 +40,12 @@ def test_native_pack_and_unpack_copy_the_warp_kernels_bits():
     rows = wp.array(rng.choice(first, sent, replace=False).astype(np.int32), dtype=wp.int32,
                     device="cpu")
     native, warp = (wp.zeros((sent, 9), dtype=Real, device="cpu") for _ in range(2))
-    record_pack(rows, forward, native).launch()
+    record_pack(rows, forward, native, True).launch()
     wp.launch(pack_halo, dim=sent, inputs=[rows, *forward], outputs=[warp], device="cpu")
     assert np.array_equal(native.numpy().view(np.uint64), warp.numpy().view(np.uint64))
 
     targets = [[wp.array(f, dtype=Vec3, device="cpu") for f in fields] for _ in range(2)]
-    record_unpack(native, first, targets[0]).launch()
+    record_unpack(native, first, targets[0], True).launch()
     wp.launch(unpack_halo, dim=sent, inputs=[warp, first], outputs=targets[1], device="cpu")
     for a, b, original in zip(*targets, fields):
         a, b = a.numpy(), b.numpy()

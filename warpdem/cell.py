@@ -106,19 +106,22 @@ def cell_struct(periodic: bool, motion: wp.array, shear_wanted: wp.array,
     return cell
 
 
-IMAGE_BIAS = wp.constant(512)
-"""Bias of each axis' image difference in a packed code (10 bits per axis)."""
+IMAGE_BITS = wp.constant(10)
+"""Bits of each axis' image difference in a packed code."""
+IMAGE_MASK = wp.constant((1 << 10) - 1)
+IMAGE_BIAS = wp.constant(1 << (10 - 1))
+"""Bias of each axis' image difference in a packed code (|k| < IMAGE_BIAS)."""
 
-SAME_IMAGE = wp.constant(IMAGE_BIAS * (1 + (1 << 10) + (1 << 20)))
+SAME_IMAGE = wp.constant(IMAGE_BIAS * (1 + (1 << IMAGE_BITS) + (1 << (2 * IMAGE_BITS))))
 """The code of a pair whose two rows have the same image on every axis (the common case)."""
 
 
 @wp.func
 def image_code(difference: wp.vec3i) -> int:
-    """One int32 for an image difference k_b - k_a (10 bits per axis, |k| < IMAGE_BIAS;
+    """One int32 for an image difference k_b - k_a (IMAGE_BITS per axis, |k| < IMAGE_BIAS;
     ``image_shift`` unpacks it)."""
-    return ((difference[0] + IMAGE_BIAS) | ((difference[1] + IMAGE_BIAS) << 10)
-            | ((difference[2] + IMAGE_BIAS) << 20))
+    return ((difference[0] + IMAGE_BIAS) | ((difference[1] + IMAGE_BIAS) << IMAGE_BITS)
+            | ((difference[2] + IMAGE_BIAS) << (2 * IMAGE_BITS)))
 
 
 @wp.func
@@ -126,9 +129,9 @@ def image_shift(code: int, length: Vec3) -> Vec3:
     """(k_b - k_a) L [m] of a packed image difference (``image_code``): the offset of b's
     image from b as seen from a (the contact kernels call it for pairs through a face only,
     warpdem/contact/kernels.py)."""
-    return Vec3(Real((code & 1023) - IMAGE_BIAS) * length[0],
-                Real(((code >> 10) & 1023) - IMAGE_BIAS) * length[1],
-                Real(((code >> 20) & 1023) - IMAGE_BIAS) * length[2])
+    return Vec3(Real((code & IMAGE_MASK) - IMAGE_BIAS) * length[0],
+                Real(((code >> IMAGE_BITS) & IMAGE_MASK) - IMAGE_BIAS) * length[1],
+                Real(((code >> (2 * IMAGE_BITS)) & IMAGE_MASK) - IMAGE_BIAS) * length[2])
 
 
 @wp.func

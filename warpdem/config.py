@@ -25,6 +25,8 @@ UNDRAINED_MODES = ("compression", "extension", "cyclic")
 """Modes with a constant-volume (test.drainage = 'undrained') variant."""
 PAIR_SUM_MODES = ("auto", "scatter", "gather")
 """Values of run.pair_sum (see RunConfig.pair_sum)."""
+NATIVE_MODES = ("auto", "on", "off")
+"""Values of run.native (see RunConfig.native)."""
 
 
 def require(ok: bool, key: str, value: Any, rule: str) -> None:
@@ -362,10 +364,18 @@ class RunConfig:
     launch order), 'gather' (per-pair results then one thread per particle: deterministic on
     any device, same bits as the scatter on the CPU) or 'auto' (scatter on the CPU, gather on
     a GPU)."""
+    native: str = "auto"
+    """The CPU's native code (the contact laws' walk and wall pass, the leapfrog, the list
+    search, the halo copies; the same bits as the Warp kernels they replace, docs/design.md):
+    'auto' (on the CPU where a law has it), 'on' (the same, and the device must be the CPU)
+    or 'off' (the Warp kernels everywhere)."""
 
     def __post_init__(self) -> None:
         require(self.pair_sum in PAIR_SUM_MODES, "run.pair_sum", self.pair_sum,
                 "'auto', 'scatter' or 'gather'")
+        require(self.native in NATIVE_MODES, "run.native", self.native, "'auto', 'on' or 'off'")
+        require(self.native != "on" or self.device == "cpu", "run.native", self.native,
+                "'on' needs run.device = 'cpu' (the native code runs on the CPU only)")
         ok = self.device == "cpu" or (self.device.startswith("cuda:")
                                       and self.device[5:].isdigit())
         require(ok, "run.device", self.device, "'cpu' or 'cuda:N'")

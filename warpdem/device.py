@@ -49,3 +49,11 @@ def quiet_init(wp) -> bool:
     kept = [line for line in lines if not line.startswith(NO_CUDA_DRIVER)]
     sys.stderr.write("".join(kept))
     return len(kept) < len(lines)
+
+
+def use_native(device: str, native: str = "auto") -> bool:
+    """Whether the native CPU code runs (run.native, warpdem/config.py): on the CPU unless
+    'off'. The one place the choice is made; the launchers take its answer."""
+    import warp as wp
+
+    return native != "off" and wp.get_device(device).is_cpu

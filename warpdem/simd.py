@@ -1,4 +1,4 @@
-"""The C++ shared by the native CPU snippets (warpdem/contact/linear_walk.py,
+"""The C++ shared by the native CPU snippets (warpdem/contact/spring_walk.py,
 warpdem/integrate/native.py): four float64 lanes in clang's vector types and the vector
 operations written as Warp's vec.h writes them, so each lane rounds as Warp's scalar code
 does (Warp's CPU compiler contracts nothing into FMA: docs/design.md).

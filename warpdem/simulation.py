@@ -36,6 +36,7 @@ from mpi4py import MPI
 from warpdem import cell as periodic_cell
 from warpdem.config import PAIR_SUM_MODES, MaterialConfig
 from warpdem.contact.kernels import kernels_for, record_force_launches
+from warpdem.device import use_native
 from warpdem.contact.registry import LAWS
 from warpdem.integrate.kernels import record_integrate, scale_radii
 from warpdem.neighbor.pairs import NeighborList, host_reader, write_back
@@ -98,7 +99,7 @@ class Simulation:
     def __init__(self, comm: MPI.Comm, material: MaterialConfig, lower, upper, skin: float,
                  damping: float = 0.2, force_scale: float = 1.0, device: str = "cpu",
                  slots: int = 8, servo: WallServo | None = None, pair_sum: str = "auto",
-                 resume: StepState | None = None, boundary: str = "walls"):
+                 resume: StepState | None = None, boundary: str = "walls", native: str = "auto"):
         if boundary not in periodic_cell.BOUNDARIES:
             raise ValueError(f"boundary must be one of {periodic_cell.BOUNDARIES}")
         self.comm = comm
@@ -108,20 +109,23 @@ class Simulation:
             raise ValueError(f"pair_sum must be one of {PAIR_SUM_MODES}, not {pair_sum!r}")
         self.pair_gather = pair_sum == "gather" or (pair_sum == "auto" and
                                                not wp.get_device(device).is_cpu)
+        self.native = use_native(device, native)
+        """Whether the native CPU code runs (run.native)."""
         self.law = LAWS[material.contact_law]
-        self.kernels = kernels_for(self.law, self.periodic)
-        self._stiffness_kernels = (kernels_for(self.law, True, cell_stiffness=True)
+        self.kernels = kernels_for(self.law, self.periodic, native=self.native)
+        self._stiffness_kernels = (kernels_for(self.law, True, cell_stiffness=True,
+                                               native=self.native)
                                    if self.periodic else None)
         """A cell's contact kernels for the steps that take the stiffness sums."""
         self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
-        self.domain = Domain(comm, self.periodic)
+        self.domain = Domain(comm, self.periodic, native=self.native)
         self.walls = servo or WallServo(lower, upper)
         self.walls.lower[:] = lower
         self.walls.upper[:] = upper
         self.particles = Particles(16, device)
-        self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law)
+        self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law, native=self.native)
         self.neighbor.gather = self.pair_gather
         self._dt = 1.0
         self.params = self.law.build_params(material, self._dt)
@@ -214,7 +218,7 @@ class Simulation:
         return cls(comm, material, servo.lower, servo.upper, skin=run.skin_factor * radius_mean,
                    damping=run.damping, force_scale=force_scale, device=run.device,
                    servo=servo, pair_sum=run.pair_sum, resume=resume,
-                   boundary=config.sample.boundary)
+                   boundary=config.sample.boundary, native=run.native)
 
     # ---- set-up ---------------------------------------------------------------------------
 
@@ -397,7 +401,8 @@ class Simulation:
             integrate = self._launches[1]["integrate"]
         else:
             integrate = Replay(self.device, [self.status, record_integrate(
-                p, self.damping, self._dt, self.status, self.cell_constants(), self.cell_sum)])
+                p, self.damping, self._dt, self.status, self.cell_constants(), self.cell_sum,
+                self.native)])
         launches = {"forces": forces(self.kernels), "integrate": integrate}
         if self.periodic:
             launches["forces_stiffness"] = forces(self._stiffness_kernels)

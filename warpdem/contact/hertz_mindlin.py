@@ -15,6 +15,7 @@ import math
 import warp as wp
 
 from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
+from warpdem.contact.spring_walk import scatter_entries, wall_rows
 from warpdem.contact.springs import (
     SPRING_HISTORY,
     SpringHistory,
@@ -55,6 +56,18 @@ def hertz_wall(radius: Real, overlap: Real, params: HertzMindlinParams) -> wp.ve
     root = wp.sqrt(radius * overlap)
     return wp.vec2d(Real(4.0) / Real(3.0) * params.e_wall * root * overlap,
                     Real(2.0) * params.e_wall * root)
+
+
+@wp.func
+def native_constants(params: HertzMindlinParams) -> wp.vec2d:
+    """(E*, G*): the constants the native walk takes (warpdem/contact/spring_walk.py)."""
+    return wp.vec2d(params.e_star, params.g_star)
+
+
+@wp.func
+def native_wall_modulus(params: HertzMindlinParams) -> Real:
+    """E*_wall: the wall modulus the native wall pass takes."""
+    return params.e_wall
 
 
 def moduli(material) -> tuple[float, float, float]:
@@ -101,5 +114,7 @@ LAW = ContactLaw(
     pair=spring_pair(hertz_stiffness), forces=spring_forces(hertz_stiffness), wall=hertz_wall,
     check=check, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: moduli(material)[2] * r_mean,
-    overlap_ratio=overlap_ratio)
+    overlap_ratio=overlap_ratio,
+    native_scatter=scatter_entries(HertzMindlinParams, "hertz_mindlin", native_constants),
+    native_walls=wall_rows(HertzMindlinParams, "hertz_mindlin", native_wall_modulus))
 

@@ -19,12 +19,12 @@ the decomposition. Two ways give exactly that sum:
   order. (wp.atomic_add is a plain add on the CPU; on a GPU it keeps the launch correct but
   the order, and so the last bits, would then depend on thread timing.) The steps of a
   periodic cell that take its stiffness sums, summed per row before rounding, walk the rows
-  instead (``scatter_rows``, the same adds). A law with a ``native_scatter`` (the linear law,
-  warpdem/contact/linear_walk.py) runs that walk in the scatter's place on the CPU
+  instead (``scatter_rows``, the same adds). A law with a ``native_scatter`` (both spring
+  laws, warpdem/contact/spring_walk.py) runs that walk in the scatter's place on the CPU
   (``scatter_native``, with walls and in a cell): the same values, adds and sums, four
   touching entries at a time; on the cell's stiffness steps it walks the entries too and
   sums each row's terms in the row's order, which ``add_stiffness_rows`` then rounds.
-  Its ``native_walls`` (the linear law's too) runs the wall pass in ``scatter_walls``' place
+  Its ``native_walls`` (the spring laws' too) runs the wall pass in ``scatter_walls``' place
   (``scatter_walls_native``): the same adds and sums, in plain C.
 - gather (``pair_forces`` then ``gather_forces``, the default on other devices): the first
   kernel stores each pair's force and both torques per entry, the second sums, for each
@@ -43,6 +43,7 @@ kernels are generated for one boundary (``kernels_for``): the walled ones contai
 this.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import warp as wp
@@ -91,16 +92,21 @@ class LawKernels:
 _BUILT: dict[tuple[str, bool, bool], LawKernels] = {}
 
 
-def kernels_for(law: ContactLaw, periodic: bool, cell_stiffness: bool = False) -> LawKernels:
+def kernels_for(law: ContactLaw, periodic: bool, cell_stiffness: bool = False,
+                native: bool = False) -> LawKernels:
     """The kernels of ``law`` for a periodic cell or for walls (built on first use; one Warp
     module each). The boundary is fixed when the kernels are generated (``wp.static``), so
     the walled kernels carry no image, affine or stress-sum code and the cell's no tests.
     ``cell_stiffness``: a cell's contact kernels that also sum the stiffness terms and the
     touching pairs (cell sums 6-9, the steps that take them, warpdem/cell.py); the others
-    carry none of that code, which slowed their loop even where it did not run."""
+    carry none of that code, which slowed their loop even where it did not run. Without
+    ``native`` (warpdem/device.py use_native) the law's native walk and wall pass are left
+    out (``scatter_native``, ``scatter_walls_native`` None: the Warp kernels run)."""
     key = (law.name, bool(periodic), bool(periodic and cell_stiffness))
     if key not in _BUILT:
         _BUILT[key] = _build(law, *key[1:])
+    if not native:
+        return dataclasses.replace(_BUILT[key], scatter_native=None, scatter_walls_native=None)
     return _BUILT[key]
 
 
@@ -552,7 +558,7 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
         ]
     state = [p.position, p.velocity, p.angular_velocity, p.radius]
     sums = [history, p.force, p.torque, cell_sum]
-    native = kernels.scatter_native is not None and wp.get_device(p.device).is_cpu
+    native = kernels.scatter_native is not None
     if kernels.stiffness_sums and not native:
         return [wp.launch(kernels.scatter_rows, dim=nl.visit.shape[0],
                           inputs=[nl.visit, *state, *lists, p.owned_count, params, cell],
@@ -582,7 +588,7 @@ def record_force_launches(kernels: LawKernels, gather: bool, p, nl, params, cell
     if not cell.periodic:
         # the law's native wall pass on the CPU (WALL_ROWS_PER_THREAD rows a thread), else
         # Warp's (a row a thread)
-        if kernels.scatter_walls_native is not None and wp.get_device(p.device).is_cpu:
+        if kernels.scatter_walls_native is not None:
             require_contiguous([p.position, p.radius, p.force, wall_sum], "the native wall pass")
             wall_pass, threads, rows = (kernels.scatter_walls_native,
                                         -(-p.owned_count // WALL_ROWS_PER_THREAD),

@@ -8,7 +8,7 @@ import math
 import warp as wp
 
 from warpdem.contact.laws import normal_stiffness
-from warpdem.contact.linear_walk import scatter_entries, wall_rows
+from warpdem.contact.spring_walk import scatter_entries, wall_rows
 from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
@@ -65,6 +65,18 @@ def build_params(material, dt: float) -> LinearParams:
     return params
 
 
+@wp.func
+def native_constants(params: LinearParams) -> wp.vec2d:
+    """(Y, alpha): the constants the native walk takes (warpdem/contact/spring_walk.py)."""
+    return wp.vec2d(params.young, params.stiffness_ratio)
+
+
+@wp.func
+def native_wall_modulus(params: LinearParams) -> Real:
+    """Y: the wall modulus the native wall pass takes."""
+    return params.young
+
+
 def time_step(material, r_min: float, dt_factor: float) -> float:
     """dt_factor min(R) sqrt(rho / Y) [s]."""
     return dt_factor * r_min * math.sqrt(material.density / material.young_modulus)
@@ -80,4 +92,5 @@ LAW = ContactLaw(
     overlap_ratio=lambda material, stress: MEAN_FORCE_FACTOR * stress / material.young_modulus,
     mean_pair_stiffness=lambda material, r_mean: (material.young_modulus * r_mean,
                                                   material.stiffness_ratio),
-    native_scatter=scatter_entries(LinearParams), native_walls=wall_rows(LinearParams))
+    native_scatter=scatter_entries(LinearParams, "linear", native_constants),
+    native_walls=wall_rows(LinearParams, "linear", native_wall_modulus))

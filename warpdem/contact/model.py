@@ -111,13 +111,13 @@ class ContactLaw:
     bits as the scatter kernel's walk over entries [k0, k1) with ``pair``, with walls and in a
     periodic cell, where ``take_stiffness`` 1 also adds each owned row's stiffness terms and
     touching pairs, in the row's order, to ``row_stiffness`` and ``row_touching``
-    (warpdem/contact/kernels.py ``add_stiffness_rows``); faster, used on the CPU
-    (warpdem/contact/linear_walk.py; None: the Warp walk)."""
+    (warpdem/contact/kernels.py ``add_stiffness_rows``); faster, used on the CPU unless
+    run.native = 'off' (warpdem/contact/spring_walk.py; None: the Warp walk)."""
     native_walls: object = None
     """Optional: ``native_walls(a0, a1, position, radius, params, wall_lo, wall_hi,
     force_resolution, stiffness_resolution, force, wall_sum)``, a Warp function giving the
     same bits as the scatter form's wall pass over the owned rows [a0, a1) with ``wall``;
-    used on the CPU with walls (warpdem/contact/linear_walk.py; None: the Warp pass)."""
+    used on the CPU with walls (warpdem/contact/spring_walk.py; None: the Warp pass)."""
 
     def __post_init__(self) -> None:
         if self.history_type._length_ != self.history_width:

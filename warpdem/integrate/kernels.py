@@ -93,15 +93,16 @@ def scale_radii(
 
 
 def record_integrate(p, damping: float, dt: float, status: wp.array, cell: Cell,
-                     cell_sum: wp.array):
+                     cell_sum: wp.array, native: bool):
     """The recorded leapfrog launch over the owned rows of the particles ``p``; ``status``
     receives the largest squared displacement and the non-finite flag, ``cell_sum`` the
-    spheres' stress sums in a periodic ``cell``. The CPU runs the native twin of the kernel
-    (warpdem/integrate/native.py, the same bits)."""
+    spheres' stress sums in a periodic ``cell``. With ``native`` (warpdem/device.py
+    use_native) the CPU runs the native twin of the kernel (warpdem/integrate/native.py, the
+    same bits)."""
     common = [p.force, p.torque, p.mass, p.inertia, p.position_ref, Real(damping), Real(dt),
               cell]
     outputs = [p.position, p.velocity, p.angular_velocity, status, cell_sum]
-    if wp.get_device(p.device).is_cpu:
+    if native:
         require_contiguous([*common[:5], *outputs, cell.motion], "the native leapfrog")
         return wp.launch(integrate_leapfrog_native,
                          dim=max(1, -(-p.owned_count // SPHERES_PER_THREAD)),

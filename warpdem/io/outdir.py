@@ -223,7 +223,7 @@ def claim_resume(directory: Path, checkpoint: dict) -> Claim:
         if not config_path.is_file():
             raise ConfigError(f"--resume {text!r}: config.toml is missing: this is not the "
                               f"directory of the checkpointed run")
-        if resolved_text(config_path.read_text()) != checkpoint["config"]:
+        if resolved_text(config_path.read_text()) != resolved_text(checkpoint["config"]):
             raise ConfigError(f"--resume {text!r}: config.toml differs from the checkpoint's "
                               f"settings (another run wrote here): refusing to continue")
         results_path = directory / "results.h5"

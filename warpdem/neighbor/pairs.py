@@ -152,8 +152,10 @@ class NeighborList:
     """
 
     def __init__(self, comm: MPI.Comm, capacity: int, slots: int, skin: float, device: str,
-                 law):
+                 law, native: bool = False):
         self.comm = comm
+        self.native = native
+        """Whether the list search runs as native code (warpdem/device.py use_native)."""
         self.layout = law.layout()
         self.history_width = law.history_width
         history_type = law.history_type
@@ -284,7 +286,7 @@ class NeighborList:
                       self.cell_count, self.cell_items, grid, Real(self.skin), owned,
                       particles.self_row]
             outputs = [self.build_row, self.build_pid, new.count, self.demand]
-            if wp.get_device(self.device).is_cpu:
+            if self.native:
                 # the same lists in native code (warpdem/neighbor/native.py)
                 wp.launch(native.build_verlet_list_native,
                           dim=-(-total // native.ROWS_PER_THREAD), inputs=search + [total],

@@ -131,8 +131,10 @@ class Domain:
         periodic: a periodic cell (all three axes periodic); False: walls.
     """
 
-    def __init__(self, comm: MPI.Comm, periodic: bool = False):
+    def __init__(self, comm: MPI.Comm, periodic: bool = False, native: bool = False):
         self.comm = comm
+        self.native = native
+        """Whether the halo copies run as native code (warpdem/device.py use_native)."""
         self.dims = grid_dims(comm.size)
         self.periodic_axes = (0, 1, 2) if periodic else ()
         self._length = np.ones(3)
@@ -580,10 +582,10 @@ class Domain:
                     send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
                                  for _ in range(2))
                     recv = (wp.zeros((len(recv_rows), 9), dtype=Real, device=device),)
-                pack = (tuple(record_pack(index, forward, buffer) for buffer in send)
-                        if len(rows) else None)
-                unpack = (tuple(record_unpack(buffer, first, forward) for buffer in recv)
-                          if len(recv_rows) else None)
+                pack = (tuple(record_pack(index, forward, buffer, self.native)
+                              for buffer in send) if len(rows) else None)
+                unpack = (tuple(record_unpack(buffer, first, forward, self.native)
+                                for buffer in recv) if len(recv_rows) else None)
                 links.append(HaloLink(
                     dest=dest, source=source, tag=tag, pack=pack,
                     send=send, index=index, unpack=unpack,

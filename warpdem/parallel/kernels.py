@@ -122,12 +122,12 @@ def unpack_halo_native(buffer: wp.array2d(dtype=Real), first_row: int, count: in
                 angular_velocity)
 
 
-def record_pack(rows: wp.array, forward: list, buffer: wp.array) -> Replay:
-    """The pack of the FORWARD fields ``forward`` of ``rows`` into ``buffer``: native on the
-    CPU (the same values), ``pack_halo`` elsewhere."""
+def record_pack(rows: wp.array, forward: list, buffer: wp.array, native: bool) -> Replay:
+    """The pack of the FORWARD fields ``forward`` of ``rows`` into ``buffer``: native with
+    ``native`` (the CPU; the same values), ``pack_halo`` otherwise."""
     device = buffer.device
     count = rows.shape[0]
-    if device.is_cpu:
+    if native:
         require_contiguous([rows, *forward, buffer], "the native pack")
         launch = wp.launch(pack_halo_native, dim=max(1, -(-count // ROWS_PER_THREAD)),
                            inputs=[rows, count, *forward], outputs=[buffer], device=device,
@@ -138,12 +138,12 @@ def record_pack(rows: wp.array, forward: list, buffer: wp.array) -> Replay:
     return Replay(device, [launch])
 
 
-def record_unpack(buffer: wp.array, first_row: int, forward: list) -> Replay:
+def record_unpack(buffer: wp.array, first_row: int, forward: list, native: bool) -> Replay:
     """The unpack of ``buffer`` into the FORWARD fields ``forward`` from row ``first_row``:
-    native on the CPU, ``unpack_halo`` elsewhere."""
+    native with ``native`` (the CPU), ``unpack_halo`` otherwise."""
     device = buffer.device
     count = buffer.shape[0]
-    if device.is_cpu:
+    if native:
         require_contiguous([buffer, *forward], "the native unpack")
         launch = wp.launch(unpack_halo_native, dim=max(1, -(-count // ROWS_PER_THREAD)),
                            inputs=[buffer, first_row, count], outputs=forward, device=device,

@@ -1,61 +1,7 @@
-"""The linear spring law's scatter walk on the CPU in native code (a Warp native snippet),
-four touching entries at a time in SIMD lanes, and its wall pass (``wall_rows``).
-
-The law is warpdem/contact/linear.py's normal spring with the springs of
-warpdem/contact/springs.py. Warp's CPU code generation never packs one thread's work across
-pairs, and SIMD through ``wp.vec4d`` lanes was slower than scalar code (docs/performance.md
-"Native walk"), so this walk is written once more in C++ with the compiler's vector types
-(``vector_size(32)``: four float64 lanes, AVX2 on x86-64, any other target split by the
-compiler; the shared lane operations are in warpdem/simd.py). It gives the same bits as the
-Warp scatter kernel of the same law:
-
-- every value is computed with the same IEEE operations in the same order as ``pair`` of
-  warpdem/contact/springs.py (a lane does what a scalar would); Warp's CPU compiler does not
-  contract a multiply and an add into one FMA, in its kernels or here;
-- the lanes are touching entries only, in the stored order: a first pass over the thread's
-  entries (four at a time) tests which touch, clears the history of an entry that opened and
-  lists the touching ones; the second evaluates the law on the list, four at a time, and adds
-  each entry's forces to both particles in list order, so the adds are the row walk's
-  (warpdem/contact/kernels.py). A last group's unused lanes repeat its last entry: they
-  store that entry's history again and add -0.0, which leaves every value as it was;
-- pass 1 also requests (``__builtin_prefetch``) the four partner rows pass 2 reads and adds
-  to, and the partner positions, radii and history blocks of the entries 32 ahead, which it
-  reads next; a prefetch changes no value;
-- the open test is the exact one (the rounded overlap R_a + R_b - |d| > 0); the Warp law's
-  early squared-distance test only chooses the branch sooner and implies the same answer;
-- in a periodic cell (warpdem/cell.py) the walk does what the cell's Warp kernel does: a
-  pair through a face (image code not SAME_IMAGE) adds its offset (k_b - k_a) L to the branch
-  vector, b's velocity adds the affine D d, and an owned row's pair through a face adds the
-  symmetric part of f_b (x) (k_b - k_a) L to the stress sums in fixed point (integer adds, so
-  in any order); on the cell's steps that take the stiffness sums, each owned row's terms
-  k_n d_i^4 / |d|^2 are added in the row's order to a per-row array while the entries are
-  walked (a row's entries are consecutive, and the CPU runs the threads in order), which
-  ``add_stiffness_rows`` of warpdem/contact/kernels.py rounds per row: the sums of the Warp
-  row walk ``scatter_rows``. The body is inlined once for each of the three cases with its
-  flags constant, so the walled walk holds none of the cell's code.
-
-The wall pass does what ``scatter_walls`` of warpdem/contact/kernels.py does with the law's
-``linear_wall`` (warpdem/contact/linear.py), row after row in plain C: the same early test,
-the walls 0..5 in order, each touching wall's push added to the row's sum as a whole 3-vector
-(its zero components too, which can turn a -0.0 into +0.0 as Warp's vector add does), the
-sum added to the force when not zero, and the same rounded integers to the wall sums (faster
-than Warp's kernel: docs/performance.md "Native walk").
-
-``tests/test_contact.py`` checks the bits against the Warp kernels, with and without rolling,
-twisting and the plastic rolling cap, and ``tests/test_periodic.py`` in a deforming cell with
-its sums, on both kinds of the cell's steps. Used on the CPU, with walls and in a cell; a GPU
-and other laws run the Warp kernels.
-"""
-
-import warp as wp
-
-from warpdem.cell import IMAGE_BIAS, SAME_IMAGE, Cell
-from warpdem.contact.kernels import ENTRIES_PER_THREAD
-from warpdem.contact.springs import SpringHistory
-from warpdem.simd import native_snippet
-from warpdem.types import Real, Vec3
-
-_BODY = r"""
+// The spring laws' walk over a thread's entries (warpdem/contact/spring_walk.py): the body of
+// a Warp native snippet, inlined once per boundary, step kind and law with its flags constant
+// (periodic, stiffness, hertz). Upper-case names are filled in from the Python declarations
+// at import (spring_walk.py LAYOUT), which checks them.
     const v4 negative_zero = splat(-0.0);
     const v4 half = splat(0.5);
     struct Q { v4 c0, c1, c2, c3; };
@@ -94,7 +40,7 @@ _BODY = r"""
     int* row_pairs = (int*)row_touching.data;
     // cell.py image_shift: one axis of (k_b - k_a) L for a packed image difference
     auto shift = [&](int code, int axis) {
-        return (double)(((code >> (10 * axis)) & 1023) - IMAGE_BIAS) * motion[axis]; };
+        return (double)(((code >> (IMAGE_BITS * axis)) & IMAGE_MASK) - IMAGE_BIAS) * motion[axis]; };
     const double* X = (const double*)position.data;
     const double* V = (const double*)velocity.data;
     const double* W = (const double*)angular_velocity.data;
@@ -144,8 +90,8 @@ _BODY = r"""
             int ahead = k + 32 + l < entries ? k + 32 + l : entries - 1;
             __builtin_prefetch(X + 3 * partner[ahead]);
             __builtin_prefetch(R + partner[ahead]);
-            __builtin_prefetch(H + 10 * ahead, 1);
-            __builtin_prefetch(H + 10 * ahead + 8, 1);
+            __builtin_prefetch(H + HISTORY_WIDTH * ahead, 1);
+            __builtin_prefetch(H + HISTORY_WIDTH * ahead + 8, 1);
             __builtin_prefetch(V + 3 * B[l]);
             __builtin_prefetch(W + 3 * B[l]);
             __builtin_prefetch(F + 3 * B[l], 1);
@@ -154,14 +100,15 @@ _BODY = r"""
         // lanes past k1 repeat entry k1 - 1: they neither list nor clear it
         m4 inside = lane_mask(k, k1);
         m4 touching = (reach - distance > zero) & inside;
-        const double* h[4] = {H + 10 * K[0], H + 10 * K[1], H + 10 * K[2], H + 10 * K[3]};
+        const double* h[4] = {H + HISTORY_WIDTH * K[0], H + HISTORY_WIDTH * K[1], H + HISTORY_WIDTH * K[2], H + HISTORY_WIDTH * K[3]};
         // a stored normal marks last step's contact (springs.py forget)
-        m4 opened = ((HISTORY(7) != zero) | (HISTORY(8) != zero) | (HISTORY(9) != zero))
+        m4 opened = ((HISTORY(NORMAL_OFFSET) != zero) | (HISTORY(NORMAL_OFFSET + 1) != zero)
+                    | (HISTORY(NORMAL_OFFSET + 2) != zero))
                     & ~touching & inside;
         if (__builtin_expect((opened[0] | opened[1] | opened[2] | opened[3]) != 0, 0)) {
             for (int l = 0; l < 4; ++l)
                 if (opened[l])
-                    for (int j = 0; j < 10; ++j) H[10 * K[l] + j] = 0.0;
+                    for (int j = 0; j < HISTORY_WIDTH; ++j) H[HISTORY_WIDTH * K[l] + j] = 0.0;
         }
 #pragma clang loop unroll(full)
         for (int l = 0; l < 4; ++l) {
@@ -174,7 +121,9 @@ _BODY = r"""
     }
 
     // pass 2: the law on the touching entries, four at a time; adds in list order
-    const double two_young = 2.0 * young;
+    const double two_law_a = 2.0 * law_a;
+    const double four_thirds_law_a = 4.0 / 3.0 * law_a;
+    const double eight_law_b = 8.0 * law_b;
     const double half_dt = 0.5 * dt;
     const v4 dt4 = splat(dt);
     for (int g = 0; g < count; g += 4) {
@@ -184,7 +133,7 @@ _BODY = r"""
             L[l] = g + l < count ? g + l : count - 1;
             A[l] = list_a[L[l]];
             B[l] = list_b[L[l]];
-            h[l] = H + 10 * listed[L[l]];
+            h[l] = H + HISTORY_WIDTH * listed[L[l]];
         }
         V3 d = V3{v4{list_dx[L[0]], list_dx[L[1]], list_dx[L[2]], list_dx[L[3]]},
                   v4{list_dy[L[0]], list_dy[L[1]], list_dy[L[2]], list_dy[L[3]]},
@@ -203,10 +152,20 @@ _BODY = r"""
         V3 n_old = V3{h47.c3, __builtin_shufflevector(h89a, h89b, 0, 2, 4, 6),
                       __builtin_shufflevector(h89a, h89b, 1, 3, 5, 7)};
         V3 n = vscale(d, one / distance);
-        // linear.py linear_stiffness: k_n = 2 Y R_a R_b / (R_a + R_b), F_n = k_n u, k_s = alpha k_n
-        v4 kn = two_young * ra * rb / (ra + rb);
-        v4 fn = kn * overlap;
-        v4 ks = stiffness_ratio * kn;
+        v4 fn, ks;
+        if (hertz) {
+            // hertz_mindlin.py hertz_stiffness (law_a E*, law_b G*): root = sqrt(R* u),
+            // F_n = 4/3 E* root u, k_t = 8 G* root
+            v4 root = __builtin_elementwise_sqrt(ra * rb / (ra + rb) * overlap);
+            fn = four_thirds_law_a * root * overlap;
+            ks = eight_law_b * root;
+        } else {
+            // linear.py linear_stiffness (law_a Y, law_b alpha): k_n = 2 Y R_a R_b / (R_a + R_b),
+            // F_n = k_n u, k_s = alpha k_n
+            v4 kn = two_law_a * ra * rb / (ra + rb);
+            fn = kn * overlap;
+            ks = law_b * kn;
+        }
         V3 v_a = gather(V, A), v_b = gather(V, B);
         if (periodic)  // kernels.py evaluate: b's velocity plus the cell's affine part D d
             v_b = vadd(v_b, V3{splat(motion[3]) * d.x, splat(motion[4]) * d.y,
@@ -324,140 +283,3 @@ _BODY = r"""
         }
     }
 #undef HISTORY
-""".replace("LIST_SIZE", str(int(ENTRIES_PER_THREAD) + 4)).replace(
-    "SAME_IMAGE", str(int(SAME_IMAGE))).replace("IMAGE_BIAS", str(int(IMAGE_BIAS)))
-
-
-_SNIPPET = native_snippet(
-    # the body inlined three times, each with its flags constant (so the walled walk holds
-    # none of the cell's code; the flags as runtime tests slowed it: docs/performance.md
-    # "Native walk")
-    "auto walk = [&](const bool periodic, const bool stiffness) __attribute__((always_inline)) {"
-    + _BODY + "};\n"
-    "if (variant == 0) walk(false, false);\n"
-    "else if (variant == 1) walk(true, false);\n"
-    "else walk(true, true);\n")
-
-
-@wp.func_native(_SNIPPET)
-def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
-                 partner_row: wp.array(dtype=wp.int32), entry_image: wp.array(dtype=wp.int32),
-                 owned_count: int, position: wp.array(dtype=Vec3),
-                 velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                 radius: wp.array(dtype=Real), history: wp.array(dtype=SpringHistory),
-                 force: wp.array(dtype=Vec3), torque: wp.array(dtype=Vec3), young: Real,
-                 stiffness_ratio: Real, tan_friction: Real, rolling_stiffness: Real,
-                 rolling_plastic: Real, twisting_stiffness: Real, dt: Real, variant: int,
-                 cell_motion: wp.array(dtype=Vec3), stress_units: Real,
-                 shear_wanted: wp.array(dtype=wp.int32), cell_sum: wp.array(dtype=wp.int64),
-                 row_stiffness: wp.array(dtype=Vec3), row_touching: wp.array(dtype=wp.int32)):
-    """Entries [k0, k1) of the list (k1 - k0 <= ENTRIES_PER_THREAD): the linear spring law's
-    forces and torques added to both particles of each touching entry, in the stored order,
-    and each entry's history updated; ``variant`` 1 or 2, a periodic cell: each entry's image
-    offset, the cell's affine velocity and the face moments of the owned rows' pairs in the
-    stress sums; 2, a step that takes the cell's stiffness: each owned row's terms and
-    touching pairs added to ``row_stiffness`` and ``row_touching`` (see the module notes).
-    Arrays contiguous."""
-    ...
-
-
-def scatter_entries(params_type):
-    """The law's ``native_scatter`` (warpdem/contact/model.py) for its params struct."""
-
-    @wp.func
-    def scatter(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
-                partner_row: wp.array(dtype=wp.int32), entry_image: wp.array(dtype=wp.int32),
-                owned_count: int, position: wp.array(dtype=Vec3),
-                velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
-                radius: wp.array(dtype=Real), params: params_type, cell: Cell,
-                history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
-                torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64),
-                take_stiffness: int, row_stiffness: wp.array(dtype=Vec3),
-                row_touching: wp.array(dtype=wp.int32)):
-        s = params.springs
-        variant = int(0)
-        if take_stiffness == 1:
-            variant = 2
-        elif cell.periodic == 1:
-            variant = 1
-        walk_entries(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
-                     velocity, angular_velocity, radius, history, force, torque, params.young,
-                     params.stiffness_ratio, s.tan_friction, s.rolling_stiffness,
-                     s.rolling_plastic, s.twisting_stiffness, s.dt, variant, cell.motion,
-                     cell.stress_units, cell.shear_wanted, cell_sum, row_stiffness,
-                     row_touching)
-
-    return scatter
-
-
-_WALL_SNIPPET = native_snippet(r"""
-    const double* X = (const double*)position.data;
-    const double* R = (const double*)radius.data;
-    double* F = (double*)force.data;
-    long long* S = (long long*)wall_sum.data;
-    // kernels.py wall_plane: walls 0..5 = x-, x+, y-, y+, z-, z+
-    const double plane[6] = {wall_lo[0], wall_hi[0], wall_lo[1], wall_hi[1], wall_lo[2],
-                             wall_hi[2]};
-    for (int a = a0; a < a1; ++a) {
-        const double* x = X + 3 * a;
-        const double r = R[a];
-        // laws.py wall_overlap of each wall; kernels.py wall_forces' early test (no wall
-        // within reach) is the same as "no overlap positive", taken here without branches
-        double u[6];
-        bool touches = false;
-        for (int w = 0; w < 6; ++w) {
-            u[w] = (w % 2 == 0 ? 1.0 : -1.0) * (plane[w] - x[w / 2]) + r;
-            touches |= u[w] > 0.0;
-        }
-        if (!touches) continue;
-        double out[3] = {0.0, 0.0, 0.0};
-        for (int w = 0; w < 6; ++w) {
-            const int axis = w / 2;
-            const double side = w % 2 == 0 ? 1.0 : -1.0;
-            if (u[w] > 0.0) {
-                // linear.py linear_wall
-                const double k_wall = young * r;
-                const double fw = k_wall * u[w];
-                double push[3] = {0.0, 0.0, 0.0};
-                push[axis] = side * fw;
-                out[0] = out[0] + push[0];
-                out[1] = out[1] + push[1];
-                out[2] = out[2] + push[2];
-                S[w] += (long long)::round(fw / force_resolution);
-                S[6 + w] += (long long)::round(k_wall / stiffness_resolution);
-                S[12 + w] += 1;
-            }
-        }
-        if (out[0] * out[0] + out[1] * out[1] + out[2] * out[2] > 0.0) {
-            double* f = F + 3 * a;
-            f[0] = f[0] + out[0];
-            f[1] = f[1] + out[1];
-            f[2] = f[2] + out[2];
-        }
-    }
-""")
-
-
-@wp.func_native(_WALL_SNIPPET)
-def walls_native(a0: int, a1: int, position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-                 young: Real, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
-                 stiffness_resolution: Real, force: wp.array(dtype=Vec3),
-                 wall_sum: wp.array(dtype=wp.int64)):
-    """Rows [a0, a1): the linear law's wall forces added to each row's force after its pair
-    forces, and each touching wall's force, stiffness and contact to the fixed-point sums
-    (see the module notes). Arrays contiguous."""
-    ...
-
-
-def wall_rows(params_type):
-    """The law's ``native_walls`` (warpdem/contact/model.py) for its params struct."""
-
-    @wp.func
-    def walls(a0: int, a1: int, position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),
-              params: params_type, wall_lo: Vec3, wall_hi: Vec3, force_resolution: Real,
-              stiffness_resolution: Real, force: wp.array(dtype=Vec3),
-              wall_sum: wp.array(dtype=wp.int64)):
-        walls_native(a0, a1, position, radius, params.young, wall_lo, wall_hi,
-                     force_resolution, stiffness_resolution, force, wall_sum)
-
-    return walls
