@@ -60,7 +60,7 @@ import warp as wp
 from warpdem.cell import IMAGE_BIAS, IMAGE_BITS, IMAGE_MASK, SAME_IMAGE, Cell
 from warpdem.contact.kernels import ENTRIES_PER_THREAD
 from warpdem.contact.springs import SPRING_HISTORY, SpringHistory
-from warpdem.simd import native_snippet
+from warpdem.simd import native_snippet, native_source
 from warpdem.types import Real, Vec3
 
 LAWS = {"linear": 0, "hertz_mindlin": 1}
@@ -89,10 +89,7 @@ def _check_layout() -> None:
 
 def _source(name: str) -> str:
     """The C++ file ``name`` beside this module with the LAYOUT constants filled in."""
-    text = Path(__file__).with_name(name).read_text()
-    for key in sorted(LAYOUT, key=len, reverse=True):
-        text = text.replace(key, str(LAYOUT[key]))
-    return text
+    return native_source(Path(__file__).with_name(name), LAYOUT)
 
 
 _check_layout()

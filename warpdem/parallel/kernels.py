@@ -4,10 +4,12 @@ for ghosts a rank sends to itself. On the CPU the pack and the unpack run as nat
 plain copies (``record_pack``, ``record_unpack``): a Warp thread per row costs several times the
 copy (docs/performance.md "Launch overhead")."""
 
+from pathlib import Path
+
 import warp as wp
 
 from warpdem.replay import Replay
-from warpdem.simd import native_snippet, require_contiguous
+from warpdem.simd import native_snippet, native_source, require_contiguous
 from warpdem.types import Real, Vec3
 
 
@@ -70,19 +72,9 @@ def copy_halo(
 ROWS_PER_THREAD = wp.constant(1 << 16)
 """Rows one thread of the native pack or unpack copies (the CPU runs the threads in order)."""
 
-# the FORWARD fields as plain pointers, 3 doubles a row, and the buffer's 9 doubles a row
-_FIELDS = r"""
-    double* fields[3] = {(double*)position.data, (double*)velocity.data,
-                         (double*)angular_velocity.data};
-    double* B = (double*)buffer.data;
-"""
 
-
-@wp.func_native(native_snippet(_FIELDS + r"""
-    const int* R = (const int*)rows.data;
-    for (int q = q0; q < q1; ++q)
-        for (int f = 0; f < 3; ++f) __builtin_memcpy(B + 9 * q + 3 * f, fields[f] + 3 * R[q], 24);
-"""))
+@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_pack.cpp")),
+                               lanes=False))
 def pack_rows(q0: int, q1: int, rows: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
               velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
               buffer: wp.array2d(dtype=Real)):
@@ -90,11 +82,8 @@ def pack_rows(q0: int, q1: int, rows: wp.array(dtype=wp.int32), position: wp.arr
     ...
 
 
-@wp.func_native(native_snippet(_FIELDS + r"""
-    for (int q = q0; q < q1; ++q)
-        for (int f = 0; f < 3; ++f)
-            __builtin_memcpy(fields[f] + 3 * (first_row + q), B + 9 * q + 3 * f, 24);
-"""))
+@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_unpack.cpp")),
+                               lanes=False))
 def unpack_rows(q0: int, q1: int, buffer: wp.array2d(dtype=Real), first_row: int,
                 position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
                 angular_velocity: wp.array(dtype=Vec3)):
