@@ -31,6 +31,10 @@ def _setup_logging(rank: int, size: int, verbose: bool) -> None:
     level = (logging.DEBUG if verbose else logging.INFO) if rank == 0 else logging.WARNING
     logging.basicConfig(level=level, stream=sys.stderr,
                         format=f"[{rank}/{size}] %(message)s", force=True)
+    if not verbose:
+        # matplotlib's notes on building its font cache at its first use on a machine
+        # ("generated new fontManager") are nothing a user can act on
+        logging.getLogger("matplotlib").setLevel(logging.ERROR)
 
 
 def _fail(message: str, code: int = EXIT_INPUT) -> int:
