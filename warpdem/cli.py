@@ -218,10 +218,9 @@ def _triax(args, comm) -> int:
         from warpdem.apps.triax import Triaxial
         from warpdem.phases import FINISHED
 
-        test = Triaxial(config, comm, out)
         finished = checkpoint is not None and checkpoint["state"]["phase"] == FINISHED
-        if not finished:
-            _start(test, checkpoint)
+        test = Triaxial(config, comm, out) if finished else _start(config, comm, out,
+                                                                    checkpoint)
         accepted = True
         if comm.rank == 0:
             claim.commit()
@@ -239,23 +238,25 @@ def _triax(args, comm) -> int:
 DEFAULT_OUTPUT_DIR = "triax-out"
 
 
-def _start(test, checkpoint: dict | None) -> None:
-    """Generate the sample or restore the checkpoint: the last checks of a run (a
+def _start(config, comm, out: Path, checkpoint: dict | None):
+    """The test, generated or restored from the checkpoint: the last checks of a run (a
     decomposition that does not fit, a cloud that cannot be placed) as ConfigErrors."""
-    from warpdem.io.checkpoint import restore
+    from warpdem.apps.triax import Triaxial
     from warpdem.parallel.domain import DecompositionError
 
     try:
         if checkpoint is not None:
-            restore(test, checkpoint)
+            test = Triaxial.from_state(config, comm, out, checkpoint)
             test.sim.domain.check_width(test.sim.walls.lower, test.sim.walls.upper,
                                         test.sim.halo)
-            log.info("resume: %s from step %d, phase %d, on %d ranks", test.output_dir,
-                     test.sim.step_count, test.phase, test.comm.size)
+            log.info("resume: %s from step %d, phase %d, on %d ranks", out,
+                     test.sim.step_count, test.phase, comm.size)
         else:
+            test = Triaxial(config, comm, out)
             test.generate()
     except DecompositionError as error:
         raise ConfigError(str(error)) from None
+    return test
 
 
 def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:

@@ -161,7 +161,7 @@ class TestRunner:
         and returns a summary with ``status`` 'unstable' or 'preparation failed' and the
         ``error`` line, so the study goes on with the other tests."""
         from warpdem.apps.triax import PhaseBudgetError, Triaxial
-        from warpdem.io import checkpoint, results
+        from warpdem.io import results
         from warpdem.parallel.domain import DecompositionError
         from warpdem.simulation import UnstableError
 
@@ -173,14 +173,13 @@ class TestRunner:
             if key not in self.prepared:
                 triax = Triaxial(config, self.comm)  # a failed preparation's records are kept
                 triax.prepare()
-                self.prepared[key] = checkpoint.capture(triax)
+                self.prepared[key] = triax.state()
                 self.preparations += 1
                 log.info("sweep: sample prepared for %s (reused by tests with the same "
                          "preparation)", directory.name)
             elif isinstance(self.prepared[key], Failure):
                 raise self.prepared[key]
-            triax = Triaxial(config, self.comm, directory)
-            checkpoint.restore(triax, self.prepared[key])
+            triax = Triaxial.from_state(config, self.comm, directory, self.prepared[key])
             triax.sim.set_material(config.material)
             triax.shear()
             summary = triax.summary()

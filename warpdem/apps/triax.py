@@ -641,6 +641,60 @@ class Triaxial:
                         "(paper Figure 4)", numbers["inertial_number"])
         return summary
 
+    def state(self) -> dict:
+        """Everything a restart needs, in memory, on every rank (collective; what a checkpoint
+        holds, warpdem/io/checkpoint.py): ``state`` (JSON: the phase and its loop, the
+        test's info and timing so far, the frames, the StepState, dt, the material of the
+        phase, the walls with their servo), ``particles`` (``particle_state``) and
+        ``series`` (the recorded rows)."""
+        import json
+
+        from warpdem.io.checkpoint import particle_state
+
+        sim = self.sim
+        state = {
+            "phase": self.phase, "loop": self.loop, "info": self.info, "timing": self.totals(),
+            "imported": self.imported, "next_frame": self.next_frame,
+            "frames": self.vtu.frames if self.vtu is not None else [],
+            "step_state": dataclasses.asdict(sim.state()), "dt": sim.dt,
+            "material": dataclasses.asdict(sim.material),
+            "walls": {k: np.asarray(v).tolist() for k, v in sim.walls.state().items()},
+        }
+        return {"state": json.loads(json.dumps(state)), "particles": particle_state(sim),
+                "series": self.recorder.series()}
+
+    @classmethod
+    def from_state(cls, config: Config, comm: MPI.Comm, output_dir, data: dict) -> "Triaxial":
+        """The test ``state()`` gave (or a checkpoint read back), on ``comm``, writing into
+        ``output_dir`` (collective): the servo, the Simulation and its particles through
+        their constructors, then the test's own state."""
+        from warpdem.io.checkpoint import load_particles
+        from warpdem.simulation import StepState
+
+        test = cls(config, comm, output_dir)
+        state, part = data["state"], data["particles"]
+        servo = WallServo.from_state(state["walls"], config.servo.stress_damping,
+                                     config.servo.memory, config.servo.max_velocity)
+        sim = Simulation.for_config(config, comm, servo, float(np.mean(part["radius"])),
+                                    MaterialConfig(**state["material"]),
+                                    resume=StepState(**state["step_state"]))
+        sim.set_dt(state["dt"])
+        load_particles(sim, part)
+        test.sim = sim
+        test.phase = state["phase"]
+        test.loop = state["loop"]
+        test.info = state["info"]
+        test.timing = state["timing"]
+        test.imported = state["imported"]
+        test.next_frame = state["next_frame"]
+        test.recorder = Recorder.from_series(data["series"])
+        if state["frames"] and output_dir is not None and config.output.vtk_interval:
+            from warpdem.io.vtu import VtuWriter
+
+            test.vtu = VtuWriter(output_dir, comm)
+            test.vtu.frames = [tuple(f) for f in state["frames"]]
+        return test
+
     def final_state(self) -> dict:
         """pid-sorted particle arrays (collective); positions inside a periodic cell."""
         state = self.sim.gather(["position", "velocity", "angular_velocity", "radius"])

@@ -11,12 +11,14 @@ loop state, the recorded series, the VTU frame list and the resolved config. It 
 is rewritten (also atomically) at the same moments, so the curves can be read while the run
 goes on.
 
-Restart is exact: a resumed run is the same computation as an uninterrupted one on any number
-of ranks, because the state above is everything the step reads (the neighbour list is rebuilt,
-which never changes results: it is a superset of the contacts and history is matched by pid).
+The test's part of the state is ``Triaxial.state`` and ``Triaxial.from_state``
+(warpdem/apps/triax.py); this module writes and reads it, and holds the particles' part
+(``particle_state``, ``load_particles``). Restart is exact: a resumed run is the same
+computation as an uninterrupted one on any number of ranks, because the state above is
+everything the step reads (the neighbour list is rebuilt, which never changes results: it is
+a superset of the contacts and history is matched by pid).
 """
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -41,8 +43,9 @@ LAST_STEP = ["force", "torque"]
 """Per-particle results of the last step, read by a record made before the next step."""
 
 
-def _gather(sim) -> dict:
-    """pid-sorted particle fields and history slots of all ranks, on every rank (collective)."""
+def particle_state(sim) -> dict:
+    """The particles' part of a test's state: pid-sorted EXCHANGE fields, the last step's
+    force and torque and the history slots of all ranks, on every rank (collective)."""
     comm = sim.comm
     pid = sim.owned("pid")
     owned = len(pid)
@@ -58,6 +61,20 @@ def _gather(sim) -> dict:
         out[name] = gather_by_pid(comm, pid, flat).reshape((-1, width) + values.shape[2:])
     out["partner_count"] = gather_by_pid(comm, pid, rows["partner_count"].reshape(owned, 1))[:, 0]
     return out
+
+
+def load_particles(sim, part: dict) -> None:
+    """Load ``particle_state``'s arrays into a new ``sim`` (collective): rows by position,
+    every field and history slot as saved; then the lists and ghosts, so a record made before
+    the next step sees valid ones (rows keep their particles: ownership was just assigned by
+    position, nothing migrates)."""
+    given = ("pid", "position", "radius", "velocity", "angular_velocity")
+    fields = {name: part[name] for name in EXCHANGE_FIELDS + LAST_STEP if name not in given}
+    history = {name: part[name] for name in CARRIED}
+    history["partner_count"] = part["partner_count"].astype(np.int32)
+    sim.load(part["pid"], part["position"], part["radius"], part["velocity"],
+             part["angular_velocity"], fields=fields, history=history)
+    sim.rebuild()
 
 
 class Checkpointer:
@@ -86,7 +103,7 @@ class Checkpointer:
         every rank when they cannot be written, the previous checkpoint left whole)."""
         from warpdem.io.outdir import rank0_writes
 
-        data = capture(test)
+        data = test.state()
         final = test.final_state()
         rank0_writes(self.comm, lambda: self._write(test, data, final))
 
@@ -113,21 +130,6 @@ class Checkpointer:
                 group.create_dataset(name, data=values)
             f.attrs["complete"] = True
         results.write_results(self.directory / "results.h5", data["series"], final, self.attrs)
-
-
-def capture(test) -> dict:
-    """The checkpoint contents of a test, in memory, on every rank (collective)."""
-    sim = test.sim
-    state = {
-        "phase": test.phase, "loop": test.loop, "info": test.info, "timing": test.totals(),
-        "imported": test.imported, "next_frame": test.next_frame,
-        "frames": test.vtu.frames if test.vtu is not None else [],
-        "step_state": dataclasses.asdict(sim.state()), "dt": sim.dt,
-        "material": dataclasses.asdict(sim.material),
-        "walls": {k: np.asarray(v).tolist() for k, v in sim.walls.state().items()},
-    }
-    return {"state": json.loads(json.dumps(state)), "particles": _gather(sim),
-            "series": test.recorder.series()}
 
 
 def read_checkpoint(directory: Path) -> dict:
@@ -218,44 +220,3 @@ def _self_check(data: dict, path: Path) -> None:
                      axis=1)
     if np.any(outside):
         fail(f"{int(outside.sum())} particles lie outside its walls")
-
-
-def restore(test, data: dict) -> None:
-    """Rebuild ``test.sim`` and the test's phase state from a checkpoint (collective): the
-    servo, the Simulation and its particles through their constructors."""
-    from warpdem.config import MaterialConfig
-    from warpdem.recorder import Recorder
-    from warpdem.simulation import Simulation, StepState
-    from warpdem.walls.servo import WallServo
-
-    c = test.config
-    state = data["state"]
-    part = data["particles"]
-    servo = WallServo.from_state(state["walls"], c.servo.stress_damping, c.servo.memory,
-                                 c.servo.max_velocity)
-    sim = Simulation.for_config(c, test.comm, servo, float(np.mean(part["radius"])),
-                                MaterialConfig(**state["material"]),
-                                resume=StepState(**state["step_state"]))
-    sim.set_dt(state["dt"])
-    given = ("pid", "position", "radius", "velocity", "angular_velocity")
-    fields = {name: part[name] for name in EXCHANGE_FIELDS + LAST_STEP if name not in given}
-    history = {name: part[name] for name in CARRIED}
-    history["partner_count"] = part["partner_count"].astype(np.int32)
-    sim.load(part["pid"], part["position"], part["radius"], part["velocity"],
-             part["angular_velocity"], fields=fields, history=history)
-    # lists and ghosts now, so a record made before the next step sees valid ones (rows keep
-    # their particles: ownership was just assigned by position, nothing migrates)
-    sim.rebuild()
-    test.sim = sim
-    test.phase = state["phase"]
-    test.loop = state["loop"]
-    test.info = state["info"]
-    test.timing = state["timing"]
-    test.imported = state["imported"]
-    test.next_frame = state["next_frame"]
-    test.recorder = Recorder.from_series(data["series"])
-    if state["frames"] and test.output_dir is not None and c.output.vtk_interval:
-        from warpdem.io.vtu import VtuWriter
-
-        test.vtu = VtuWriter(test.output_dir, test.comm)
-        test.vtu.frames = [tuple(f) for f in state["frames"]]
