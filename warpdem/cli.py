@@ -263,11 +263,9 @@ def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:
     """The run of an accepted test into its directory (collective): exit 0, 3 (unstable,
     records kept) or 128 + a signal (stopped, checkpoint written)."""
     from warpdem import stop
-    from warpdem.apps.triax import PhaseBudgetError, print_table
+    from warpdem.apps.triax import FAILURES, TestFailure, print_table
     from warpdem.io import outdir, results
     from warpdem.io.checkpoint import Checkpointer
-    from warpdem.parallel.domain import DecompositionError
-    from warpdem.simulation import UnstableError
 
     comm, out, config = test.comm, test.output_dir, test.config
     if not resumed:
@@ -278,12 +276,8 @@ def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:
     try:
         summary = test.run(resume=resumed)
         test.checkpoints.write(test)
-    except (UnstableError, PhaseBudgetError, DecompositionError) as error:
-        # raised on every rank together (global criteria)
-        what = "preparation failed" if isinstance(error, PhaseBudgetError) else "unstable run"
-        if isinstance(error, DecompositionError):
-            error = f"the box shrank below the ranks' halo widths ({error})"
-        failure, code = f"{what}: {error}", EXIT_UNSTABLE
+    except FAILURES as error:
+        failure, code = TestFailure.of(error).line, EXIT_UNSTABLE
     except stop.Interrupted as interrupted:
         code = interrupted.exit_code
         step = test.sim.step_count

@@ -135,14 +135,6 @@ def preparation_key(config) -> str:
     return json.dumps(values, sort_keys=True)
 
 
-class Failure(Exception):
-    """A test of a study that did not finish: its status and the error's line."""
-
-    def __init__(self, status: str, message: str):
-        super().__init__(f"{status}: {message}")
-        self.status, self.message = status, message
-
-
 class TestRunner:
     """Runs single triaxial tests on a communicator, reusing prepared samples by preparation key.
 
@@ -160,10 +152,8 @@ class TestRunner:
         fails (unstable, or a preparation that does not reach its goal) keeps its records
         and returns a summary with ``status`` 'unstable' or 'preparation failed' and the
         ``error`` line, so the study goes on with the other tests."""
-        from warpdem.apps.triax import PhaseBudgetError, Triaxial
+        from warpdem.apps.triax import FAILURES, TestFailure, Triaxial
         from warpdem.io import results
-        from warpdem.parallel.domain import DecompositionError
-        from warpdem.simulation import UnstableError
 
         key = preparation_key(config)
         text = config_to_toml(config)
@@ -177,16 +167,14 @@ class TestRunner:
                 self.preparations += 1
                 log.info("sweep: sample prepared for %s (reused by tests with the same "
                          "preparation)", directory.name)
-            elif isinstance(self.prepared[key], Failure):
+            elif isinstance(self.prepared[key], TestFailure):
                 raise self.prepared[key]
             triax = Triaxial.from_state(config, self.comm, directory, self.prepared[key])
             triax.sim.set_material(config.material)
             triax.shear()
             summary = triax.summary()
-        except (UnstableError, PhaseBudgetError, DecompositionError, Failure) as error:
-            if not isinstance(error, Failure):
-                error = Failure("preparation failed" if isinstance(error, PhaseBudgetError)
-                                else "unstable", str(error))
+        except FAILURES as error:
+            error = TestFailure.of(error)
             self.prepared.setdefault(key, error)  # the other tests of this sample fail too
             summary = {"status": error.status, "error": error.message}
             if triax is None:

@@ -41,6 +41,7 @@ from warpdem.porosity import interior_porosity
 from warpdem.protocol import (STRESS_CONDITIONS, parse_stages, peak_stress, planned_steps,
                                shear_rate, stages_for)
 from warpdem.recorder import Recorder
+from warpdem.parallel.domain import DecompositionError
 from warpdem.simulation import Simulation, UnstableError
 from warpdem.walls.servo import AxisControl, WallServo
 
@@ -112,6 +113,36 @@ def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
 
 class PhaseBudgetError(RuntimeError):
     """A preparation phase did not reach its criterion within prepare.max_steps."""
+
+
+class TestFailure(Exception):
+    """A test that could not give its values (raised on every rank together: global
+    criteria): ``status`` 'unstable' or 'preparation failed', and the error's ``message``.
+    ``of`` makes one from the errors a run raises (``FAILURES``)."""
+
+    def __init__(self, status: str, message: str):
+        super().__init__(f"{status}: {message}")
+        self.status, self.message = status, message
+
+    @classmethod
+    def of(cls, error: Exception) -> "TestFailure":
+        if isinstance(error, TestFailure):
+            return error
+        if isinstance(error, PhaseBudgetError):
+            return cls("preparation failed", str(error))
+        if isinstance(error, DecompositionError):
+            return cls("unstable", f"the box shrank below the ranks' halo widths ({error})")
+        return cls("unstable", str(error))
+
+    @property
+    def line(self) -> str:
+        """The failure as the CLI prints it ('unstable run: ...', 'preparation failed: ...')."""
+        what = "unstable run" if self.status == "unstable" else self.status
+        return f"{what}: {self.message}"
+
+
+FAILURES = (UnstableError, PhaseBudgetError, DecompositionError, TestFailure)
+"""What ends a test without its values (exit 3, records kept)."""
 
 
 def preparation_material(material: MaterialConfig, friction_deg: float) -> MaterialConfig:
