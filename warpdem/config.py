@@ -65,12 +65,13 @@ class MaterialConfig:
     """Grain Poisson's ratio nu [-] (hertz_mindlin)."""
 
     def __post_init__(self) -> None:
-        from warpdem.contact.registry import LAWS
+        from warpdem.contact.keys import LAW_KEYS  # no Warp: settings define no kernel
 
-        require(self.contact_law in LAWS, "material.contact_law", self.contact_law,
-                f"one of {', '.join(repr(n) for n in LAWS)}{_hint(str(self.contact_law), LAWS)}")
-        for law in LAWS.values():
-            law.check(self)  # each law checks its own keys
+        require(self.contact_law in LAW_KEYS, "material.contact_law", self.contact_law,
+                f"one of {', '.join(repr(n) for n in LAW_KEYS)}"
+                f"{_hint(str(self.contact_law), list(LAW_KEYS))}")
+        for check in LAW_KEYS.values():
+            check(self)  # each law checks its own keys
         for key in ("friction_angle_deg", "generation_friction_angle_deg"):
             value = getattr(self, key)
             require(_finite(value) and 0 <= value < 90, f"material.{key}", value, "in [0, 90)")

@@ -14,6 +14,7 @@ import math
 
 import warp as wp
 
+from warpdem.contact.keys import check_hertz_mindlin
 from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
 from warpdem.contact.spring_walk import scatter_entries, wall_rows
 from warpdem.contact.springs import (
@@ -77,15 +78,6 @@ def moduli(material) -> tuple[float, float, float]:
     return e / (2.0 * (1.0 - nu * nu)), g / (2.0 * (2.0 - nu)), e / (1.0 - nu * nu)
 
 
-def check(material) -> None:
-    from warpdem.config import _finite, require
-
-    require(_finite(material.shear_modulus) and material.shear_modulus > 0,
-            "material.shear_modulus", material.shear_modulus, "a positive number [Pa]")
-    require(_finite(material.poisson_ratio) and 0 <= material.poisson_ratio < 0.5,
-            "material.poisson_ratio", material.poisson_ratio, "in [0, 0.5)")
-
-
 def build_params(material, dt: float) -> HertzMindlinParams:
     params = HertzMindlinParams()
     params.e_star, params.g_star, params.e_wall = moduli(material)
@@ -112,7 +104,7 @@ LAW = ContactLaw(
     name="hertz_mindlin", doc=__doc__, history=SPRING_HISTORY, history_type=SpringHistory,
     params_type=HertzMindlinParams,
     pair=spring_pair(hertz_stiffness), forces=spring_forces(hertz_stiffness), wall=hertz_wall,
-    check=check, build_params=build_params, time_step=time_step,
+    check=check_hertz_mindlin, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: moduli(material)[2] * r_mean,
     overlap_ratio=overlap_ratio,
     native_scatter=scatter_entries(HertzMindlinParams, "hertz_mindlin", native_constants),

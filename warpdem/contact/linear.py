@@ -9,6 +9,7 @@ import warp as wp
 
 from warpdem.contact.laws import normal_stiffness
 from warpdem.contact.spring_walk import scatter_entries, wall_rows
+from warpdem.contact.keys import check_linear
 from warpdem.contact.model import MEAN_FORCE_FACTOR, ContactLaw
 from warpdem.contact.springs import (
     SPRING_HISTORY,
@@ -48,15 +49,6 @@ def linear_wall(radius: Real, overlap: Real, params: LinearParams) -> wp.vec2d:
     return wp.vec2d(k_wall * overlap, k_wall)
 
 
-def check(material) -> None:
-    from warpdem.config import _finite, require
-
-    require(_finite(material.young_modulus) and material.young_modulus > 0,
-            "material.young_modulus", material.young_modulus, "a positive number [Pa]")
-    require(_finite(material.stiffness_ratio) and material.stiffness_ratio >= 0,
-            "material.stiffness_ratio", material.stiffness_ratio, ">= 0")
-
-
 def build_params(material, dt: float) -> LinearParams:
     params = LinearParams()
     params.young = float(material.young_modulus)
@@ -86,7 +78,7 @@ LAW = ContactLaw(
     name="linear", doc=__doc__, history=SPRING_HISTORY, history_type=SpringHistory,
     params_type=LinearParams,
     pair=spring_pair(linear_stiffness), forces=spring_forces(linear_stiffness),
-    wall=linear_wall, check=check, build_params=build_params, time_step=time_step,
+    wall=linear_wall, check=check_linear, build_params=build_params, time_step=time_step,
     stiffness_scale=lambda material, r_mean: material.young_modulus * r_mean,
     # u / R = f / (k_n R) with k_n = Y R for equal spheres (paper eq. 4)
     overlap_ratio=lambda material, stress: MEAN_FORCE_FACTOR * stress / material.young_modulus,
