@@ -45,6 +45,7 @@ from warpdem.parallel.reduce import exact_sum, gather_by_pid, max_all, rounded_s
 from warpdem.replay import Replay
 from warpdem.state import Particles
 from warpdem.types import Real, Vec3
+from warpdem.walls.layout import CONTACT_SUMS, FORCE_SUMS, STIFFNESS_SUMS, WALL_SUM_SIZE
 from warpdem.walls.servo import WallServo
 
 log = logging.getLogger(__name__)
@@ -130,7 +131,7 @@ class Simulation:
         self._dt = 1.0
         self.params = self.law.build_params(material, self._dt)
         self._constants_version = 0
-        self.wall_sum = wp.zeros(18, dtype=wp.int64, device=device)
+        self.wall_sum = wp.zeros(WALL_SUM_SIZE, dtype=wp.int64, device=device)
         self.wall_planes = wp.zeros(2, dtype=Vec3, device=device)
         """The wall planes the force kernels read: lower corner, upper corner [m]."""
         self._wall_planes_host = self.wall_planes.numpy()
@@ -139,7 +140,7 @@ class Simulation:
         self._wall_sum_host = host_reader(self.wall_sum)
         self._status_host = host_reader(self.status)
         self._cell_sum_host = host_reader(self.cell_sum)
-        self._sums = 18 + periodic_cell.CELL_SUM_SIZE
+        self._sums = WALL_SUM_SIZE + periodic_cell.CELL_SUM_SIZE
         # the sums, then (walls) two rank counts or (a cell) the displacement's bit pattern
         self._step_buffer = np.zeros(self._sums + 2, dtype=np.int64)
         self._step_reduced = np.zeros(self._sums + 2, dtype=np.int64)
@@ -178,7 +179,7 @@ class Simulation:
         """Product of the cell's length ratios per axis since the last build (periodic)."""
         self.step_count = 0
         self.time = 0.0
-        self._set_wall_sums(np.zeros(18, dtype=np.int64))
+        self._set_wall_sums(np.zeros(WALL_SUM_SIZE, dtype=np.int64))
         self._cell_sums = np.zeros(periodic_cell.CELL_SUM_SIZE, dtype=np.int64)
         """The reduced cell sums of the last step (periodic; the stiffness and touching pairs
         6-9 held between the steps that take them)."""
@@ -464,9 +465,9 @@ class Simulation:
 
     def _set_wall_sums(self, sums: np.ndarray) -> None:
         self.wall_sums = sums.copy()
-        self.wall_force = sums[0:6] * self.force_resolution
-        self.wall_stiffness = sums[6:12] * self.stiffness_resolution
-        self.wall_contacts = sums[12:18]
+        self.wall_force = sums[FORCE_SUMS] * self.force_resolution
+        self.wall_stiffness = sums[STIFFNESS_SUMS] * self.stiffness_resolution
+        self.wall_contacts = sums[CONTACT_SUMS]
 
     def _set_cell_sums(self, sums: np.ndarray, volume: float) -> None:
         """Take the reduced cell sums ``sums`` (kept, not copied) of a cell of ``volume``
@@ -538,8 +539,8 @@ class Simulation:
         the same integers, no MPI call."""
         local = self._step_buffer
         n = self._sums
-        local[:18] = self._wall_sum_host()
-        local[18:n] = self._cell_sum_host()
+        local[:WALL_SUM_SIZE] = self._wall_sum_host()
+        local[WALL_SUM_SIZE:n] = self._cell_sum_host()
         if self.periodic:
             local[n] = np.float64(moved).view(np.int64)
         else:
@@ -589,9 +590,10 @@ class Simulation:
         n = self._sums
         if self.periodic:
             moved = float(reduced[n:n + 1].view(np.float64)[0])
-            self.wall_sums = reduced[:18].copy()  # zero (no walls); the cell's view follows
+            # zero (no walls); the cell's view follows
+            self.wall_sums = reduced[:WALL_SUM_SIZE].copy()
             lower, lengths = self.walls.lower.copy(), self.walls.lengths
-            sums = reduced[18:n].copy()
+            sums = reduced[WALL_SUM_SIZE:n].copy()
             if not self._cell_takes_stiffness:
                 sums[6:10] = self._cell_sums[6:10]  # the held stiffness and touching pairs
             self._set_cell_sums(sums, self.walls.box_volume())
@@ -601,7 +603,7 @@ class Simulation:
             unstable = not math.isfinite(moved)
             rebuild = self._exceeds_skin(moved)
         else:
-            self._set_wall_sums(reduced[:18])
+            self._set_wall_sums(reduced[:WALL_SUM_SIZE])
             self.walls.advance(self.wall_force, self.wall_stiffness, self.dt)
             unstable, rebuild = reduced[n] > 0, reduced[n + 1] > 0
         self.step_count += 1

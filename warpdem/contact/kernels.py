@@ -54,8 +54,11 @@ from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.simd import require_contiguous
 from warpdem.types import Real, Vec3
+from warpdem.walls.layout import WALLS
 
 
+WALL_COUNT = wp.constant(WALLS)
+"""The walls (warpdem/walls/layout.py), for the kernels."""
 ENTRIES_PER_THREAD = wp.constant(64)
 """Consecutive entries one thread of the scatter kernel walks (the CPU runs its threads in
 order, so any count gives the same adds; 32-256 were about equally fast: docs/performance.md
@@ -147,7 +150,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         if wp.min(wp.min(x - wall_lo), wp.min(wall_hi - x)) >= r:
             return force
         out = force
-        for w in range(6):
+        for w in range(WALL_COUNT):
             axis = w // 2
             side = wall_side(w)
             u = wall_overlap(x[axis], r, wall_plane(w, wall_lo, wall_hi), side)
@@ -157,10 +160,11 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                 push = Vec3(Real(0.0), Real(0.0), Real(0.0))
                 push[axis] = side * fw
                 out = out + push
+                # warpdem/walls/layout.py: forces, stiffnesses, contacts
                 wp.atomic_add(wall_sum, w, wp.int64(wp.round(fw / force_resolution)))
-                wp.atomic_add(wall_sum, 6 + w,
+                wp.atomic_add(wall_sum, WALL_COUNT + w,
                               wp.int64(wp.round(contact[1] / stiffness_resolution)))
-                wp.atomic_add(wall_sum, 12 + w, wp.int64(1))
+                wp.atomic_add(wall_sum, 2 * WALL_COUNT + w, wp.int64(1))
         return out
 
     @wp.kernel(enable_backward=False, module="unique")

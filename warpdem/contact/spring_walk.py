@@ -62,12 +62,13 @@ from warpdem.contact.kernels import ENTRIES_PER_THREAD
 from warpdem.contact.springs import SPRING_HISTORY, SpringHistory
 from warpdem.simd import native_snippet, native_source
 from warpdem.types import Real, Vec3
+from warpdem.walls.layout import WALLS
 
 LAWS = {"linear": 0, "hertz_mindlin": 1}
 """The laws the snippets know, by name: the value of their ``law`` argument."""
 LAYOUT = {"HISTORY_WIDTH": 10, "NORMAL_OFFSET": 7, "LIST_SIZE": int(ENTRIES_PER_THREAD) + 4,
           "SAME_IMAGE": int(SAME_IMAGE), "IMAGE_BIAS": int(IMAGE_BIAS),
-          "IMAGE_BITS": int(IMAGE_BITS), "IMAGE_MASK": int(IMAGE_MASK)}
+          "IMAGE_BITS": int(IMAGE_BITS), "IMAGE_MASK": int(IMAGE_MASK), "WALL_COUNT": WALLS}
 """The constants the C++ is written for, filled into it by name."""
 HISTORY_OFFSETS = {"shear": (0, 3), "rolling": (3, 6), "twisting": (6, 7),
                    "contact_normal": (7, 10)}

@@ -5,7 +5,7 @@
     double* F = (double*)force.data;
     long long* S = (long long*)wall_sum.data;
     // kernels.py wall_plane: walls 0..5 = x-, x+, y-, y+, z-, z+
-    const double plane[6] = {wall_lo[0], wall_hi[0], wall_lo[1], wall_hi[1], wall_lo[2],
+    const double plane[WALL_COUNT] = {wall_lo[0], wall_hi[0], wall_lo[1], wall_hi[1], wall_lo[2],
                              wall_hi[2]};
     const bool hertz = law == 1;
     const double four_thirds_modulus = 4.0 / 3.0 * wall_modulus;
@@ -15,15 +15,15 @@
         const double r = R[a];
         // laws.py wall_overlap of each wall; kernels.py wall_forces' early test (no wall
         // within reach) is the same as "no overlap positive", taken here without branches
-        double u[6];
+        double u[WALL_COUNT];
         bool touches = false;
-        for (int w = 0; w < 6; ++w) {
+        for (int w = 0; w < WALL_COUNT; ++w) {
             u[w] = (w % 2 == 0 ? 1.0 : -1.0) * (plane[w] - x[w / 2]) + r;
             touches |= u[w] > 0.0;
         }
         if (!touches) continue;
         double out[3] = {0.0, 0.0, 0.0};
-        for (int w = 0; w < 6; ++w) {
+        for (int w = 0; w < WALL_COUNT; ++w) {
             const int axis = w / 2;
             const double side = w % 2 == 0 ? 1.0 : -1.0;
             if (u[w] > 0.0) {
@@ -44,8 +44,8 @@
                 out[1] = out[1] + push[1];
                 out[2] = out[2] + push[2];
                 S[w] += (long long)::round(fw / force_resolution);
-                S[6 + w] += (long long)::round(k_wall / stiffness_resolution);
-                S[12 + w] += 1;
+                S[WALL_COUNT + w] += (long long)::round(k_wall / stiffness_resolution);
+                S[2 * WALL_COUNT + w] += 1;
             }
         }
         if (out[0] * out[0] + out[1] * out[1] + out[2] * out[2] > 0.0) {

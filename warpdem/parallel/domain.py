@@ -38,7 +38,7 @@ from mpi4py import MPI
 
 from warpdem.cell import wrap_images, wrapped
 from warpdem.neighbor.pairs import NeighborList, write_back
-from warpdem.parallel.kernels import copy_halo, record_pack, record_unpack
+from warpdem.parallel.kernels import HALO_FLOATS, copy_halo, record_pack, record_unpack
 from warpdem.state import PARTICLE_FIELDS, Particles, Role, grow_capacity
 from warpdem.types import Real
 
@@ -529,7 +529,7 @@ class Domain:
         if shared:
             sent = [len(link[1]) for axis in axes for link in linked[axis]
                     if isinstance(link, tuple)]
-            mine = self._segment(2 * 9 * sum(sent))
+            mine = self._segment(2 * HALO_FLOATS * sum(sent))
             self._ready = mine[:HEADER].view(np.int64)
         offset = HEADER
 
@@ -548,10 +548,11 @@ class Domain:
         def buffers(segment: np.ndarray, start: int, count: int) -> tuple:
             """The two buffers of ``count`` rows at ``start`` of a window segment."""
             if count == 0:
-                return tuple(wp.zeros((0, 9), dtype=Real, device=device) for _ in range(2))
-            views = (segment[start:start + 9 * count],
-                     segment[start + 9 * count:start + 18 * count])
-            return tuple(wp.array(ptr=view.ctypes.data, dtype=Real, shape=(count, 9),
+                return tuple(wp.zeros((0, HALO_FLOATS), dtype=Real, device=device)
+                             for _ in range(2))
+            views = (segment[start:start + HALO_FLOATS * count],
+                     segment[start + HALO_FLOATS * count:start + 2 * HALO_FLOATS * count])
+            return tuple(wp.array(ptr=view.ctypes.data, dtype=Real, shape=(count, HALO_FLOATS),
                                   device=device, copy=False) for view in views)
 
         for axis in axes:
@@ -572,16 +573,16 @@ class Domain:
                     send = buffers(mine, offset, len(rows))
                     theirs = self.cart.sendrecv(offset, dest=dest, sendtag=tag, source=source,
                                                 recvtag=tag)
-                    offset += 18 * len(rows)
+                    offset += 2 * HALO_FLOATS * len(rows)
                     recv = ()
                     if source >= 0:
                         segment = self._segment_of(source)
                         ready = self._headers[source]
                         recv = buffers(segment, theirs, len(recv_rows))
                 else:
-                    send = tuple(wp.zeros((len(rows), 9), dtype=Real, device=device)
+                    send = tuple(wp.zeros((len(rows), HALO_FLOATS), dtype=Real, device=device)
                                  for _ in range(2))
-                    recv = (wp.zeros((len(recv_rows), 9), dtype=Real, device=device),)
+                    recv = (wp.zeros((len(recv_rows), HALO_FLOATS), dtype=Real, device=device),)
                 pack = (tuple(record_pack(index, forward, buffer, self.native)
                               for buffer in send) if len(rows) else None)
                 unpack = (tuple(record_unpack(buffer, first, forward, self.native)

@@ -5,4 +5,5 @@
     double* B = (double*)buffer.data;
     for (int q = q0; q < q1; ++q)
         for (int f = 0; f < 3; ++f)
-            __builtin_memcpy(fields[f] + 3 * (first_row + q), B + 9 * q + 3 * f, 24);
+            __builtin_memcpy(fields[f] + 3 * (first_row + q), B + HALO_FLOATS * q + 3 * f,
+                             VECTOR_BYTES);

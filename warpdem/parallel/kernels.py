@@ -10,6 +10,7 @@ import warp as wp
 
 from warpdem.replay import Replay
 from warpdem.simd import native_snippet, native_source, require_contiguous
+from warpdem.state import PARTICLE_FIELDS, Role
 from warpdem.types import Real, Vec3
 
 
@@ -69,12 +70,23 @@ def copy_halo(
     angular_velocity[j] = angular_velocity[i]
 
 
+FORWARD_NAMES = [name for name, field in PARTICLE_FIELDS.items() if Role.FORWARD in field.role]
+"""The fields a ghost refresh carries, in buffer order (warpdem/state.py FORWARD)."""
+if FORWARD_NAMES != ["position", "velocity", "angular_velocity"] or any(
+        PARTICLE_FIELDS[name].dtype is not Vec3 for name in FORWARD_NAMES):
+    raise ImportError(f"the halo kernels carry position, velocity and angular_velocity as "
+                      f"3-vectors; state.py's FORWARD fields are {FORWARD_NAMES}")
+HALO_FLOATS = 3 * len(FORWARD_NAMES)
+"""float64 values of one ghost row in a halo buffer."""
 ROWS_PER_THREAD = wp.constant(1 << 16)
 """Rows one thread of the native pack or unpack copies (the CPU runs the threads in order)."""
 
 
-@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_pack.cpp")),
-                               lanes=False))
+_HALO_LAYOUT = {"HALO_FLOATS": HALO_FLOATS, "VECTOR_BYTES": 3 * 8}
+
+
+@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_pack.cpp"),
+                                             _HALO_LAYOUT), lanes=False))
 def pack_rows(q0: int, q1: int, rows: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
               velocity: wp.array(dtype=Vec3), angular_velocity: wp.array(dtype=Vec3),
               buffer: wp.array2d(dtype=Real)):
@@ -82,8 +94,8 @@ def pack_rows(q0: int, q1: int, rows: wp.array(dtype=wp.int32), position: wp.arr
     ...
 
 
-@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_unpack.cpp")),
-                               lanes=False))
+@wp.func_native(native_snippet(native_source(Path(__file__).with_name("halo_unpack.cpp"),
+                                             _HALO_LAYOUT), lanes=False))
 def unpack_rows(q0: int, q1: int, buffer: wp.array2d(dtype=Real), first_row: int,
                 position: wp.array(dtype=Vec3), velocity: wp.array(dtype=Vec3),
                 angular_velocity: wp.array(dtype=Vec3)):
