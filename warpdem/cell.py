@@ -54,6 +54,7 @@ import numpy as np
 import warp as wp
 
 from warpdem.types import Real, Vec3
+from warpdem.walls.layout import face_areas
 
 BOUNDARIES = ("walls", "periodic")
 
@@ -307,7 +308,7 @@ def servo_inputs(sums: np.ndarray, stress_resolution: float, stiffness_resolutio
     bit. (Plain floats: a step calls this twice, and numpy's per-call cost on three numbers was
     most of it.)"""
     lx, ly, lz = lengths.tolist()
-    areas = (ly * lz, lx * lz, lx * ly)
+    areas = face_areas(lx, ly, lz)
     values = sums.tolist()
     stress_unit = stress_resolution / volume
     stiffness_unit = stiffness_resolution / volume

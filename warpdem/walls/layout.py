@@ -14,3 +14,9 @@ WALL_SUM_SIZE = 3 * WALLS
 FORCE_SUMS = slice(0, WALLS)
 STIFFNESS_SUMS = slice(WALLS, 2 * WALLS)
 CONTACT_SUMS = slice(2 * WALLS, 3 * WALLS)
+
+
+def face_areas(lx: float, ly: float, lz: float) -> tuple[float, float, float]:
+    """The face area of each axis [m^2] of a box or cell with edge lengths ``lx``, ``ly``,
+    ``lz`` [m]: (ly lz, lx lz, lx ly), on plain floats (the servo calls it every step)."""
+    return (ly * lz, lx * lz, lx * ly)

@@ -28,6 +28,8 @@ import enum
 
 import numpy as np
 
+from warpdem.walls.layout import face_areas
+
 
 class AxisControl(enum.IntEnum):
     """How the two walls of an axis move."""
@@ -101,8 +103,7 @@ class WallServo:
 
     def areas(self) -> np.ndarray:
         """Face area of each axis's walls [m^2], shape (3,)."""
-        length = self.lengths
-        return np.array([length[1] * length[2], length[0] * length[2], length[0] * length[1]])
+        return np.array(face_areas(*self.lengths.tolist()))
 
     def stresses(self, wall_force: np.ndarray) -> np.ndarray:
         """Normal stress on each wall [Pa], shape (6,): force / current face area."""
@@ -170,7 +171,7 @@ class WallServo:
         used.)"""
         lower, upper = self.lower.tolist(), self.upper.tolist()
         lx, ly, lz = lengths = [upper[0] - lower[0], upper[1] - lower[1], upper[2] - lower[2]]
-        areas = (ly * lz, lx * lz, lx * ly)
+        areas = face_areas(lx, ly, lz)
         force = wall_force.tolist()
         stiffness = wall_stiffness.tolist()
         previous = self.previous.tolist()
