@@ -93,6 +93,20 @@ def _probe(directory: Path, flag: str) -> bool:
     return created
 
 
+def _in_use(directory: Path, flag: str, fd: int) -> ConfigError:
+    """The one line for a directory whose lock another process holds (read from ``fd``, the
+    lock file, which is closed)."""
+    owner = os.read(fd, 4096).decode(errors="replace").strip() or "{}"
+    os.close(fd)
+    try:
+        who = json.loads(owner)
+        owner = f"process {who.get('pid')} on {who.get('host')}"
+    except ValueError:
+        pass
+    return ConfigError(f"{flag} {str(directory)!r}: in use by another warpdem run ({owner}): "
+                       f"wait for it to end, or choose another directory")
+
+
 def _lock(directory: Path, flag: str) -> int:
     """Take the directory's lock (an flock held until ``_unlock``); ConfigError naming the
     owner when another live process holds it."""
@@ -102,16 +116,7 @@ def _lock(directory: Path, flag: str) -> int:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            owner = os.read(fd, 4096).decode(errors="replace").strip() or "{}"
-            os.close(fd)
-            try:
-                who = json.loads(owner)
-                owner = f"process {who.get('pid')} on {who.get('host')}"
-            except ValueError:
-                pass
-            raise ConfigError(f"{flag} {str(directory)!r}: in use by another warpdem run "
-                              f"({owner}): wait for it to end, or choose another "
-                              f"directory") from None
+            raise _in_use(directory, flag, fd) from None
         # the file may have been removed by its last owner between open and flock
         try:
             same = os.stat(path).st_ino == os.fstat(fd).st_ino
@@ -128,15 +133,14 @@ def _lock(directory: Path, flag: str) -> int:
 def check_free(directory: Path, flag: str) -> None:
     """ConfigError when a live process holds ``directory``'s lock (takes nothing)."""
     path = directory / LOCK_NAME
-    if path.is_file():
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            os.close(_lock(directory, flag))  # raises the one line naming the owner
-        else:
-            os.close(fd)
+    if not path.is_file():
+        return
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        raise _in_use(directory, flag, fd) from None
+    os.close(fd)
 
 
 def _unlock(directory: Path, fd: int) -> None:
