@@ -9,7 +9,7 @@ import pytest
 from warpdem.analysis import cyclic_values, lode_values, oedometer_values, undrained_values
 from warpdem.config import ConfigError
 from warpdem.config import TestConfig as Settings
-from warpdem.protocol import parse_stages, planned_strain, stage_lines, stages_for
+from warpdem.protocol import parse_stages, stage_lines, stage_strains, stages_for
 from warpdem.walls.servo import AxisControl, WallServo
 
 
@@ -22,7 +22,7 @@ def test_named_modes_are_stage_lists():
     assert all(rule.kind == "volume" for rule in stages[0].axes[:2])
     assert [s.direction for s in stages[:3]] == [1.0, -1.0, 1.0]
     # path: 0 -> 0.01, 3 x (0.02 + 0.02), back to 0
-    assert planned_strain(cyclic, stages) == pytest.approx(0.01 + 3 * 0.04 + 0.01)
+    assert sum(stage_strains(cyclic, stages)) == pytest.approx(0.01 + 3 * 0.04 + 0.01)
     oedo = stages_for(Settings(mode="oedometer", axial_stress_max=4e5))
     assert [r.kind for r in oedo[0].axes] == ["fixed", "fixed", "rate"]
     assert (oedo[1].until, oedo[1].value, oedo[1].direction) == ("axial_stress", 1e5, -1.0)

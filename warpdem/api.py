@@ -71,7 +71,7 @@ class TriaxialTest:
 
         self.config = config
         self.comm = MPI.COMM_WORLD if comm is None else comm
-        check_plan(config, _packing_radii(config))
+        check_plan(config)
         _init_warp(config.run.device)
         self.output_dir = None if output_dir is None else Path(output_dir)
         self._test = Triaxial(config, self.comm, self.output_dir)
@@ -95,7 +95,7 @@ class TriaxialTest:
         if stages is not None:
             test = dataclasses.replace(self.config.test, mode="stages", stages=list(stages))
             config = dataclasses.replace(self.config, test=test)
-            check_plan(config, _packing_radii(config))
+            check_plan(config)
             self.config = self._test.config = config
             self._test.stages = stages_for(config.test)
         self._test.shear()
@@ -127,12 +127,7 @@ class TriaxialTest:
             raise ConfigError("TriaxialTest.save: this test has no output_dir")
         text = config_to_toml(self.config)
         out = self.output_dir
-
-        def write_config():
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "config.toml").write_text(text)
-
-        outdir.rank0_writes(self.comm, write_config)
+        outdir.rank0_writes(self.comm, lambda: results.write_config(out, text))
         results.write_outputs(self._test, out, self._summary,
                               results.run_attrs(text, self.comm.size))
 
@@ -156,21 +151,13 @@ def sweep(base: Config, vary: dict[str, list], output_dir: str | Path, comm=None
     tests = studies.plan({"config": None, "preset": None, "set": sets},
                          [(key, list(values)) for key, values in vary.items()], False)
     for test in tests:
-        check_plan(test["config"], _packing_radii(test["config"]))
+        check_plan(test["config"])
     _init_warp(base.run.device)
     out = Path(output_dir)
     rows = studies.run_sweep(comm, tests, out, group_size)
     if comm.rank == 0:
         studies.write_table(out / "sweep.csv", rows, keys)
     return rows
-
-
-def _packing_radii(config: Config):
-    if config.sample.packing_file:
-        from warpdem.packing import read_packing
-
-        return read_packing(config.sample.packing_file)[1]
-    return None
 
 
 def _init_warp(device: str) -> None:

@@ -207,7 +207,7 @@ def _triax(args, comm) -> int:
         if args.output_dir == "":
             raise ConfigError("--output-dir '': must name a directory")
         out = Path(args.output_dir or DEFAULT_OUTPUT_DIR)
-        check_plan(config, _check_packing(config))
+        check_plan(config)
         config_text = config_to_toml(config)
         claim = outdir.verdict_on_rank0(
             comm, lambda: outdir.claim_new_run(out, args.overwrite, config_text))
@@ -269,7 +269,7 @@ def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:
 
     comm, out, config = test.comm, test.output_dir, test.config
     if not resumed:
-        outdir.rank0_writes(comm, lambda: (out / "config.toml").write_text(config_text))
+        outdir.rank0_writes(comm, lambda: results.write_config(out, config_text))
     test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
                                     config_text, attrs)
     code, summary, failure = 0, None, None
@@ -307,7 +307,7 @@ def _sweep(args, comm) -> int:
     tests = sweep.plan({"config": args.config, "preset": args.preset, "set": args.set}, vary,
                        args.zip)
     for test in tests:
-        check_plan(test["config"], _check_packing(test["config"]))
+        check_plan(test["config"])
     if args.group_size is not None and not (1 <= args.group_size <= comm.size):
         raise ConfigError(f"--group-size {args.group_size}: must be in [1, {comm.size}]")
     out = Path(args.output_dir)
@@ -396,7 +396,7 @@ def _calibrate(args, comm) -> int:
     # every corner of the box must be a valid, usable test before anything runs
     for corner in ({p.key: p.low for p in free}, {p.key: p.high for p in free}):
         for config in configs(corner):
-            check_plan(config, _check_packing(config))
+            check_plan(config)
     out = Path(args.output_dir)
 
     def study(result_of) -> int:
@@ -418,15 +418,6 @@ def _calibrate(args, comm) -> int:
     return _own_study(comm, out, args, base.run.device, study,
                       lambda: calibrate.run_calibration(comm, configs, targets, free,
                                                         args.budget, out, size))
-
-
-def _check_packing(config):
-    """Radii of the configured packing file [m] (ConfigError when unusable), or None."""
-    if config.sample.packing_file:
-        from warpdem.packing import read_packing
-
-        return read_packing(config.sample.packing_file)[1]
-    return None
 
 
 def _warn_oversubscribed(comm) -> None:

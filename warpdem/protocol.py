@@ -260,14 +260,10 @@ def shear_rate(test: TestConfig, stages: list[Stage]) -> float:
                 if rule.kind == "rate"), default=test.strain_rate)
 
 
-def planned_strain(test: TestConfig, stages: list[Stage]) -> float:
-    """Axial strain path length of the stages [-]: the distance between successive strain
-    thresholds, test.axial_strain for a stage that ends on a stress or a step count (an
-    upper bound: the shear also ends there)."""
-    return sum(_stage_strains(test, stages))
-
-
-def _stage_strains(test: TestConfig, stages: list[Stage]) -> list[float]:
+def stage_strains(test: TestConfig, stages: list[Stage]) -> list[float]:
+    """Each stage's axial strain path [-]: the distance from the strain threshold before it to
+    its own, test.axial_strain for a stage that ends on a stress or a step count (an upper
+    bound: the shear also ends there)."""
     out, at = [], 0.0
     for stage in stages:
         if stage.until == "axial_strain":
@@ -280,10 +276,10 @@ def _stage_strains(test: TestConfig, stages: list[Stage]) -> list[float]:
 
 def planned_steps(test: TestConfig, stages: list[Stage], dt: float) -> float:
     """An upper bound of the shear's steps with time step ``dt`` [s], the rate ramp aside:
-    per stage its step count, or its strain path (as in ``planned_strain``) at z's rate
+    per stage its step count, or its strain path (``stage_strains``) at z's rate
     (every other end condition needs z at a rate, ``Stage.check``)."""
     total = 0.0
-    for stage, strain in zip(stages, _stage_strains(test, stages), strict=True):
+    for stage, strain in zip(stages, stage_strains(test, stages), strict=True):
         total += stage.value if stage.until == "steps" else strain / (axial_rate(stage) * dt)
     return total
 

@@ -179,14 +179,9 @@ class TestRunner:
             summary = {"status": error.status, "error": error.message}
             if triax is None:
                 triax = Triaxial(config, self.comm, directory)
-        outdir.rank0_writes(self.comm, lambda: _write_config(directory, text))
+        outdir.rank0_writes(self.comm, lambda: results.write_config(directory, text))
         results.write_outputs(triax, directory, summary, attrs)
         return summary
-
-
-def _write_config(directory: Path, text: str) -> None:
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / "config.toml").write_text(text)
 
 
 IDLE_POLL_S = 0.05

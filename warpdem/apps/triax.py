@@ -67,10 +67,12 @@ MAX_INERTIAL_NUMBER = 1e-2
 paper's quasi-static limit (its Figure 4)."""
 
 
-def check_plan(config: Config, radii: np.ndarray | None = None) -> None:
+def check_plan(config: Config) -> None:
     """ConfigError for a test that cannot give usable values, before anything runs: too few
-    spheres, too many planned shear steps, or a dynamic inertial number. ``radii``: those of
-    an imported packing [m] (None: the configured size distribution)."""
+    spheres, too many planned shear steps, a dynamic inertial number, or a stress the grains
+    cannot carry; an imported packing (sample.packing_file) is read for its radii (a
+    ConfigError when it is unusable)."""
+    radii = read_packing(config.sample.packing_file)[1] if config.sample.packing_file else None
     s, t, m = config.sample, config.test, config.material
     if radii is not None:
         count, r_min, r_mean = len(radii), float(radii.min()), float(radii.mean())

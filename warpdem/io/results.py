@@ -44,6 +44,12 @@ def run_attrs(config_text: str, ranks: int) -> dict:
             "warp_version": found["warp"], "versions": json.dumps(found), "ranks": ranks}
 
 
+def write_config(directory: Path, text: str) -> None:
+    """``directory``/config.toml: a run's resolved settings (the directory made if missing)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "config.toml").write_text(text)
+
+
 def write_results(path: Path, series: dict, final: dict | None, attrs: dict) -> None:
     """Write results.h5 atomically."""
     import h5py
