@@ -24,7 +24,7 @@ def test_messages_give_the_shared_window_s_bits():
         assert_on_all_ranks(comm, (summed > 1000) == used,
                             f"shared_window={shared}: {summed} step sums through the window")
         state = sim.gather(["position", "velocity", "angular_velocity"])
-        state |= {"wall sums": sim.wall_sums.copy(), "lower wall": sim.walls.lower.copy(),
+        state |= {"wall sums": sim.boundary.wall_sums.copy(), "lower wall": sim.walls.lower.copy(),
                   "upper wall": sim.walls.upper.copy()}
         runs.append(state)
     for name in runs[0]:

@@ -1,6 +1,8 @@
 """Helpers shared by tests/, mpi/ and the developer scripts: tiny scenes and collective
 assertions (not shipped in the package)."""
 
+import dataclasses
+
 import numpy as np
 from mpi4py import MPI
 
@@ -64,3 +66,11 @@ def sheared_tiny_sample(comm, steps: int = 2000, shared_window: bool | None = No
     sim.walls.set_strain_rate(2, 2000.0)
     sim.step(steps)
     return sim
+
+
+def without_native(sim, field: str) -> None:
+    """Make ``sim`` launch the Warp kernel where its kernels have the native ``field``
+    (``scatter_native``, ``scatter_walls_native``): the A/B of a native walk."""
+    sim._kernel_sets = {name: dataclasses.replace(kernels, **{field: None})
+                        for name, kernels in sim._kernel_sets.items()}
+    sim.kernels = sim._kernel_sets["forces"]

@@ -1,12 +1,11 @@
 """Linear contact law against closed-form results (paper eqs. 1-6, docs/physics.md)."""
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from helpers import scene, set_owned
+from helpers import scene, set_owned, without_native
 
 Y = 1.0e8
 RHO = 2600.0
@@ -241,11 +240,12 @@ def test_sphere_wall_force_and_exact_wall_sums():
     np.testing.assert_allclose(f[1], [0, 0, -Y * r * 2 * u], rtol=1e-9)
     assert np.abs(sim.owned("torque")).max() == 0.0
     # fixed-point sums: exact to the resolution
-    assert sim.wall_force[0] == pytest.approx(Y * r * u, abs=2 * sim.force_resolution)
-    assert sim.wall_force[5] == pytest.approx(2 * Y * r * u, abs=2 * sim.force_resolution)
-    assert sim.wall_stiffness[0] == pytest.approx(Y * r, abs=2 * sim.stiffness_resolution)
-    assert list(sim.wall_contacts) == [1, 0, 0, 0, 0, 1]
-    assert sim.wall_force[1:5].tolist() == [0, 0, 0, 0]
+    b = sim.boundary
+    assert b.face_force[0] == pytest.approx(Y * r * u, abs=2 * b.force_resolution)
+    assert b.face_force[5] == pytest.approx(2 * Y * r * u, abs=2 * b.force_resolution)
+    assert b.face_stiffness[0] == pytest.approx(Y * r, abs=2 * b.stiffness_resolution)
+    assert list(b.face_contacts) == [1, 0, 0, 0, 0, 1]
+    assert b.face_force[1:5].tolist() == [0, 0, 0, 0]
 
 
 @pytest.mark.parametrize("damping", [0.1, 0.3])
@@ -302,7 +302,7 @@ def test_native_walk_gives_the_warp_walk_bits(material):
     sims = [scene(positions, radii, young=Y, box=0.1, velocities=velocities,
                   angular_velocities=spins, **material) for _ in range(2)]
     native, warp = sims
-    warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)
+    without_native(warp, "scatter_native")
     # touching pairs (pid, pid) per block; contacts that opened; blocks that end with a
     # part-filled group holding the last entry
     touching, opened, part_filled = [], 0, 0
@@ -344,7 +344,7 @@ def test_native_wall_pass_gives_the_warp_wall_pass_bits(law):
     sims = [scene(positions, radii, young=Y, lower=lower, upper=upper, velocities=velocities,
                   friction_angle_deg=30.0, stiffness_ratio=0.5, **law) for _ in range(2)]
     native, warp = sims
-    warp.kernels = dataclasses.replace(warp.kernels, scatter_walls_native=None)
+    without_native(warp, "scatter_walls_native")
     contacts, walls_touched = [], []
     for block in range(20):
         for sim in sims:
@@ -354,8 +354,8 @@ def test_native_wall_pass_gives_the_warp_wall_pass_bits(law):
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (getattr(sim.particles, name).numpy() for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
-        assert np.array_equal(native.wall_sums, warp.wall_sums), block
-        contacts.append(native.wall_contacts.copy())
+        assert np.array_equal(native.boundary.wall_sums, warp.boundary.wall_sums), block
+        contacts.append(native.boundary.face_contacts.copy())
         x = native.particles.position.numpy()[:len(radii)]
         gaps = np.concatenate([x - lower, upper - x], axis=1)
         walls_touched.append(np.bincount((gaps < radii[:, None]).sum(axis=1), minlength=4))

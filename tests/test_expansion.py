@@ -79,12 +79,12 @@ def test_a_capped_cell_expansion_reads_a_fresh_stiffness_at_every_step():
 
     def step_and_note(count: int = 1) -> None:
         step(count)
-        taken.append(sim._cell_takes_stiffness)
+        taken.append(sim.boundary._takes_stiffness)
 
     sim.step = step_and_note
     test.expand()
     assert len(taken) > 100 and all(taken)
-    assert sim.cell_stiffness_interval == CELL_STIFFNESS_INTERVAL > 1
+    assert sim.boundary.stiffness_interval == CELL_STIFFNESS_INTERVAL > 1
 
 
 @pytest.mark.parametrize("key, value", [("prepare.slow_stress_fraction", 0.0),

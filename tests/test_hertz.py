@@ -116,8 +116,9 @@ def test_hertz_wall_force():
     expected = 4.0 / 3.0 * e_wall * math.sqrt(r) * u**1.5
     assert sim.owned("force")[0, 0] == pytest.approx(expected, rel=1e-9)
     # fixed-point wall sums: resolution force_scale 2^-40 (relative 1e-12 here)
-    assert sim.wall_force[0] == pytest.approx(expected, rel=1e-9)
-    assert sim.wall_stiffness[0] == pytest.approx(2.0 * e_wall * math.sqrt(r * u), rel=1e-9)
+    assert sim.boundary.face_force[0] == pytest.approx(expected, rel=1e-9)
+    assert sim.boundary.face_stiffness[0] == pytest.approx(2.0 * e_wall * math.sqrt(r * u),
+                                                           rel=1e-9)
 
 
 def test_bad_hertz_settings_give_one_line_errors():

@@ -1,13 +1,12 @@
 """The periodic cell (warpdem/cell.py, docs/periodic.md) against closed forms."""
 
-import dataclasses
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from helpers import scene
+from helpers import scene, without_native
 from warpdem.cell import SAME_IMAGE, restored_sums
 from warpdem.diagnostics import touching_pairs
 from warpdem.walls.servo import AxisControl
@@ -39,9 +38,9 @@ def test_a_pair_through_a_face_gives_the_contact_stress_of_its_closed_form():
     # Love-Weber: sigma = (1/V) f (x) d; the fixed-point unit is 2^-40 of a typical f |d|
     expected = np.zeros((3, 3))
     expected[0, 0] = force * (2 * R - u) / L**3
-    assert np.allclose(sim.cell_stress, expected, rtol=1e-9, atol=1e-9 * expected[0, 0])
+    assert np.allclose(sim.boundary.stress, expected, rtol=1e-9, atol=1e-9 * expected[0, 0])
     # the servo sees it as six walls: sigma_xx A on both x faces
-    assert sim.walls.stresses(sim.wall_force)[:2] == pytest.approx([expected[0, 0]] * 2)
+    assert sim.walls.stresses(sim.boundary.face_force)[:2] == pytest.approx([expected[0, 0]] * 2)
 
 
 def test_the_same_pair_across_a_face_and_inside_the_cell_evolves_alike():
@@ -92,7 +91,7 @@ def test_an_affine_deformation_of_a_lattice_gives_the_prescribed_strain():
     assert np.abs(now - start).max() < 1e-13
     assert np.abs(sim.owned("velocity")).max() == 0.0
     # the deformation rate the contacts see: d ln L / dt of the last step
-    assert sim.cell_rate[2] == pytest.approx(np.expm1(-rate * sim.dt) / sim.dt, rel=1e-9)
+    assert sim.boundary.rate[2] == pytest.approx(np.expm1(-rate * sim.dt) / sim.dt, rel=1e-9)
 
 
 def test_a_cell_shorter_than_two_halos_is_refused():
@@ -192,14 +191,14 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     expected = love_weber(sim)
     assert np.count_nonzero(np.diag(expected)) == 3
     scale = np.abs(expected).max()
-    assert np.allclose(sim.cell_stress, expected, rtol=0.0, atol=1e-9 * scale)
-    sim.cell_shear_stress = True
+    assert np.allclose(sim.boundary.stress, expected, rtol=0.0, atol=1e-9 * scale)
+    sim.boundary.shear_stress = True
     sim.step(1)
     v = sim.owned("velocity")
     kinetic = (sim.owned("mass")[:, None, None] * v[:, :, None] * v[:, None, :]).sum(axis=0)
     assert np.abs(kinetic).max() > 0.0
     total = expected + kinetic / float(np.prod(sim.walls.lengths))
-    assert np.allclose(sim.cell_stress, total, rtol=0.0, atol=1e-9 * scale)
+    assert np.allclose(sim.boundary.stress, total, rtol=0.0, atol=1e-9 * scale)
 
 
 @pytest.mark.parametrize("law", [{}, {"contact_law": "hertz_mindlin", "shear_modulus": 4.0e7,
@@ -223,32 +222,31 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits(law):
                   rolling_plastic_coefficient=0.05, twisting_stiffness=0.2, **law)
             for _ in range(2)]
     native, warp = sims
-    warp.kernels = dataclasses.replace(warp.kernels, scatter_native=None)
-    warp._stiffness_kernels = dataclasses.replace(warp._stiffness_kernels, scatter_native=None)
+    without_native(warp, "scatter_native")
     for sim in sims:
-        sim.cell_shear_stress = True
+        sim.boundary.shear_stress = True
         sim.walls.set_strain_rate(2, 20.0)  # compression positive: the cell shortens
     face_pairs = 0
     for block in range(20):
         for sim in sims:
             sim.step(10)
         launches = [sim._record()["forces_stiffness"].launches[0].kernel for sim in sims]
-        assert launches == [native._stiffness_kernels.scatter_native,
-                            warp._stiffness_kernels.scatter_rows]
+        assert launches == [native._kernel_sets["forces_stiffness"].scatter_native,
+                            warp._kernel_sets["forces_stiffness"].scatter_rows]
         assert native._record()["forces"].launches[0].kernel is native.kernels.scatter_native
         assert warp._record()["forces"].launches[0].kernel is warp.kernels.scatter
         for name in ("position", "velocity", "angular_velocity"):
             a, b = (sim.owned(name) for sim in sims)
             assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, name)
-        assert np.array_equal(native.cell_stiffness, warp.cell_stiffness), block
+        assert np.array_equal(native.boundary.stiffness, warp.boundary.stiffness), block
         used = native.neighbor.current.used
         a, b = (sim.neighbor.current.history.numpy()[:used] for sim in sims)
         assert np.array_equal(a.view(np.uint64), b.view(np.uint64)), (block, "history")
-        assert np.array_equal(native._cell_sums, warp._cell_sums), (block, "cell sums")
+        assert np.array_equal(native.boundary.sums, warp.boundary.sums), (block, "cell sums")
         touching = np.abs(a[:, 7]) > 0
         face_pairs += np.count_nonzero(
             touching & (native.neighbor.entry_image.numpy()[:used] != int(SAME_IMAGE)))
-    assert native.cell_rate[2] < 0.0 and face_pairs > 1000
+    assert native.boundary.rate[2] < 0.0 and face_pairs > 1000
 
 
 def test_steps_take_the_stiffness_every_fifth_step_and_the_shear_stress_where_asked():
@@ -260,13 +258,13 @@ def test_steps_take_the_stiffness_every_fifth_step_and_the_shear_stress_where_as
     runs = []
     for shear in (False, True):
         sim = scene(positions, radii, **CELL, friction_angle_deg=30.0, stiffness_ratio=0.5)
-        sim.cell_shear_stress = shear
+        sim.boundary.shear_stress = shear
         stiffness, diagonal, off_diagonal = [], [], []
         for _ in range(12):
             sim.step(1)
-            stiffness.append(sim.cell_stiffness.copy())
-            diagonal.append(np.diag(sim.cell_stress).copy())
-            off_diagonal.append(sim.cell_stress[0, 1])
+            stiffness.append(sim.boundary.stiffness.copy())
+            diagonal.append(np.diag(sim.boundary.stress).copy())
+            off_diagonal.append(sim.boundary.stress[0, 1])
         runs.append((np.array(stiffness), np.array(diagonal), np.array(off_diagonal),
                      sim.owned("position")))
     (stiffness, diagonal, off_diagonal, position), shear_run = runs

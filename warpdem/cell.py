@@ -44,10 +44,10 @@ contact stress that drives its servo (docs/periodic.md).
   steps, held in between (YADE's PeriTriaxController takes stress and stiffness every
   ``globUpdate`` = 5 steps): those steps launch contact kernels generated with these sums
   (warpdem/contact/kernels.py ``kernels_for``), the others kernels without their code; the
-  off-diagonal stress only where asked (``Cell.shear_wanted``,
-  ``Simulation.cell_shear_stress``: no control or record reads it): code for these sums in
-  the contact kernel's loop costs even on the steps it does not run, and the off-diagonal
-  sums cost the leapfrog (docs/performance.md "The cell's sums").
+  off-diagonal stress only where asked (``Cell.shear_wanted``, warpdem/boundary.py
+  ``PeriodicCell.shear_stress``: no control or record reads it): code for these sums in the
+  contact kernel's loop costs even on the steps it does not run, and the off-diagonal sums
+  cost the leapfrog (docs/performance.md "The cell's sums").
 """
 
 import numpy as np
@@ -56,13 +56,10 @@ import warp as wp
 from warpdem.types import Real, Vec3
 from warpdem.walls.layout import face_areas
 
-BOUNDARIES = ("walls", "periodic")
-
 CELL_SUM_SIZE = 10
 """int64 cell sums: 0-5 the stress sum, contacts f (x) d and kinetic m v (x) v (xx, yy, zz,
 xy, xz, yz) [N m], 6-8 stiffness sums per axis [N m], 9 touching pairs (6-9 on the steps that
 take the stiffness); fixed point, the units in ``Cell``."""
-CELL_FIXED_POINT_BITS = 40
 TENSOR_INDEX = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2]])
 """Where each component of the 3 x 3 tensor lies in the six sums (xx, yy, zz, xy, xz, yz)."""
 CELL_STIFFNESS_INTERVAL = 5

@@ -23,11 +23,12 @@ def measure_contacts(sim) -> None:
         sim.domain.refresh_ghosts(p)
     lists = [nl.partner_row, nl.row_start, nl.partner_count]
     history = nl.current.history
+    cell = sim.boundary.kernel_constants()
     outputs = [p.contact_force_sum, p.contact_number]
     if sim.pair_gather:
         wp.launch(sim.kernels.measure_pairs, dim=p.total_count,
-                  inputs=[p.position, nl.entry_image, sim.cell_constants(), p.radius, *lists,
-                          sim.params, history],
+                  inputs=[p.position, nl.entry_image, cell, p.radius, *lists, sim.params,
+                          history],
                   outputs=[nl.pair_value], device=sim.device)
         wp.launch(gather_contacts, dim=p.owned_count,
                   inputs=[nl.row_start, nl.partner_count, nl.incoming_start, nl.incoming_count,
@@ -37,8 +38,8 @@ def measure_contacts(sim) -> None:
         p.contact_force_sum.zero_()
         p.contact_number.zero_()
         wp.launch(sim.kernels.measure_contacts, dim=nl.visit.shape[0],
-                  inputs=[nl.visit, p.position, nl.entry_image, sim.cell_constants(), p.radius,
-                          *lists, sim.params, history],
+                  inputs=[nl.visit, p.position, nl.entry_image, cell, p.radius, *lists,
+                          sim.params, history],
                   outputs=outputs, device=sim.device)
 
 
@@ -81,10 +82,7 @@ def diagnostics(sim) -> dict:
 def escaped(sim, margin: float) -> int:
     """Number of particles whose centre is more than ``margin`` [m] outside the walls (none
     can leave a periodic cell)."""
-    if sim.periodic:
-        return 0
-    x = sim.owned("position")
-    out = np.any((x < sim.walls.lower - margin) | (x > sim.walls.upper + margin), axis=1)
+    out = sim.boundary.outside(sim.owned("position"), margin)
     return int(sim.comm.allreduce(int(out.sum()), op=MPI.SUM))
 
 
@@ -110,7 +108,7 @@ def touching_pairs(sim) -> dict:
                   inputs=[wp.array(rows.astype(np.int32), device=device),
                           wp.array(partner.astype(np.int32), device=device),
                           wp.array(entry.astype(np.int32), device=device), p.position,
-                          nl.entry_image, sim.cell_constants(), p.radius, sim.params,
+                          nl.entry_image, sim.boundary.kernel_constants(), p.radius, sim.params,
                           nl.current.history],
                   outputs=[normal, tangential, force, branch], device=device)
     touching = normal.numpy() > 0
@@ -129,16 +127,9 @@ def contact_stress(sim) -> np.ndarray:
     math.fsum, so the same on any rank count)."""
     pairs = touching_pairs(sim)
     terms = [pairs["force"] * pairs["branch"]]
-    if not sim.periodic:
-        p = sim.particles
-        owned = p.owned_count
-        wall_terms = wp.zeros(owned, dtype=Vec3, device=sim.device)
-        if owned:
-            wp.launch(sim.kernels.wall_branch_forces, dim=owned,
-                      inputs=[p.position, p.radius, sim.params, Vec3(*sim.walls.lower),
-                              Vec3(*sim.walls.upper)],
-                      outputs=[wall_terms], device=sim.device)
-        terms.append(wall_terms.numpy())
+    wall_terms = sim.boundary.wall_contact_terms(sim.kernels, sim.particles, sim.params)
+    if wall_terms is not None:
+        terms.append(wall_terms)
     # every contact once over the ranks; a correctly rounded sum does not depend on their order
     total = np.concatenate(sim.comm.allgather(np.concatenate(terms)))
     volume = float(np.prod(sim.walls.lengths))

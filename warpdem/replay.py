@@ -44,3 +44,19 @@ class Replay:
             wp.capture_launch(self.graph)
         else:
             self._run()
+
+
+class LaunchCache:
+    """What ``make()`` returns (recorded launches, Replays), kept while ``key`` stays the same:
+    the arrays, row counts and constants the recording holds fixed."""
+
+    def __init__(self):
+        self._key = None
+        self._value = None
+
+    def get(self, key: tuple, make):
+        """The value recorded for ``key``, made anew when the key changed."""
+        if self._value is None or self._key != key:
+            self._value = make()
+            self._key = key
+        return self._value

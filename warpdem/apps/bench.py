@@ -57,9 +57,9 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
         spheres = prepared.gather(["position", "radius"])
         lower, lengths = prepared.walls.lower.copy(), prepared.walls.lengths.copy()
         test = Triaxial(config, comm)
-        test.generate(packing=tile_packing(prepared.cell_positions(spheres["position"]),
+        test.generate(packing=tile_packing(prepared.boundary.wrapped(spheres["position"]),
                                            spheres["radius"], lower, lengths, tile,
-                                           mirror=not prepared.periodic),
+                                           mirror=not prepared.boundary.periodic),
                       box=(lower, lower + tile * lengths))
     prepare_time = time.perf_counter() - tick
     sim = test.sim

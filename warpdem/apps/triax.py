@@ -30,7 +30,6 @@ from mpi4py import MPI
 from warpdem import stop
 from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
-from warpdem.cell import CELL_STIFFNESS_INTERVAL
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
 from warpdem.diagnostics import contact_stress, diagnostics, escaped, measure_contacts
@@ -236,11 +235,11 @@ class Triaxial:
 
     def stresses(self) -> np.ndarray:
         """Wall stresses of the last step [Pa], shape (6,)."""
-        return self.sim.walls.stresses(self.sim.wall_force)
+        return self.sim.walls.stresses(self.sim.boundary.face_force)
 
     def axis_stresses(self) -> np.ndarray:
         """sigma_xx, sigma_yy, sigma_zz of the last step [Pa] (each the mean of two walls)."""
-        return self.sim.walls.axis_stresses(self.sim.wall_force)
+        return self.sim.walls.axis_stresses(self.sim.boundary.face_force)
 
     def record(self) -> dict:
         """Append one row to the series (collective)."""
@@ -257,8 +256,8 @@ class Triaxial:
             mean_stress=(sxx + syy + szz) / 3.0, porosity=porosity,
             coordination_number=d["coordination_number"], unbalanced_force=d["unbalanced_force"],
             kinetic_energy=d["kinetic_energy"], wall_lower=sim.walls.lower.copy(),
-            wall_upper=sim.walls.upper.copy(), wall_force=sim.wall_force.copy(),
-            wall_stiffness=sim.wall_stiffness.copy())
+            wall_upper=sim.walls.upper.copy(), wall_force=sim.boundary.face_force.copy(),
+            wall_stiffness=sim.boundary.face_stiffness.copy())
         self._check_sanity(d, volume)
         d["porosity"] = porosity
         return d
@@ -334,17 +333,6 @@ class Triaxial:
             return 0.5 if self.config.sample.boundary == "periodic" else 0.0
         return cap
 
-    def packing_stiffness(self, radius_mean: float) -> float:
-        """K_p = dp / d ln R estimated at the walls [Pa]: the mean over the six walls of
-        K_w R_mean / A (exact wall stiffness sums, so the same on every rank). In a periodic
-        cell from the contacts themselves: a growth d ln R changes every overlap by |d| d ln R,
-        so dp / d ln R = (1/3V) sum k_n |d|^2, which is 5/3 of the mean axis stiffness
-        K_i = (1/V) sum k_n d_i^4 / |d|^2 of an isotropic fabric (<n_i^4> = 1/5)."""
-        if self.sim.periodic:
-            return 5.0 / 3.0 * float(np.mean(self.sim.cell_stiffness))
-        areas = np.repeat(self.sim.walls.areas(), 2)
-        return float(np.mean(self.sim.wall_stiffness * radius_mean / areas))
-
     def expand(self, resume: bool = False) -> None:
         """Phase 1: radius expansion with fixed walls."""
         c = self.config
@@ -354,7 +342,7 @@ class Triaxial:
             # the cap reads the cell's stiffness at each growth: a fresh one, every step (a
             # held one, up to 4 steps old, let the quick cell grow denser and stronger:
             # docs/periodic.md "How it works")
-            sim.cell_stiffness_interval = 1
+            sim.boundary.take_stiffness_every_step(True)
         if not resume:
             self.phase = EXPAND
             sim.walls.fix()
@@ -368,7 +356,7 @@ class Triaxial:
             while stepped < check:
                 since_start = sim.step_count - loop["start"]
                 if since_start % growth == 0:
-                    stiffness = (self.packing_stiffness(loop["radius_mean"])
+                    stiffness = (sim.boundary.packing_stiffness(loop["radius_mean"])
                                  if control.growth_cap > 0.0 else 0.0)
                     factor = control.multiplier(float(np.mean(self.stresses())),
                                                 loop["porosity"], stiffness)
@@ -392,7 +380,7 @@ class Triaxial:
                     d["unbalanced_force"] < c.servo.unbalanced_limit:
                 break
             self.after_record()
-        sim.cell_stiffness_interval = CELL_STIFFNESS_INTERVAL
+        sim.boundary.take_stiffness_every_step(False)
         self._set_dt()
         self.frame(force=True)
         self._end_line()
@@ -458,7 +446,7 @@ class Triaxial:
         side (collective; warpdem/porosity.py)."""
         spheres = self.sim.gather(["position", "radius"])
         margin = INTERIOR_MARGIN_DIAMETERS * 2.0 * radius_mean
-        return interior_porosity(self.sim.cell_positions(spheres["position"]),
+        return interior_porosity(self.sim.boundary.wrapped(spheres["position"]),
                                  spheres["radius"], self.sim.walls.lower,
                                  self.sim.walls.upper, margin)
 
@@ -731,7 +719,7 @@ class Triaxial:
     def final_state(self) -> dict:
         """pid-sorted particle arrays (collective); positions inside a periodic cell."""
         state = self.sim.gather(["position", "velocity", "angular_velocity", "radius"])
-        state["position"] = self.sim.cell_positions(state["position"])
+        state["position"] = self.sim.boundary.wrapped(state["position"])
         return state
 
 

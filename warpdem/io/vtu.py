@@ -70,11 +70,7 @@ def contact_network(sim) -> dict:
     pid = p.host("pid")
     pairs = touching_pairs(sim)
     a, b = pairs["row"], pairs["partner"]
-    # in a periodic cell: from a's centre in the cell to b's image next to it
-    start, end = x[a], x[b]
-    if sim.periodic:
-        start = sim.cell_positions(x[a])
-        end = start + pairs["branch"]
+    start, end = sim.boundary.contact_segment(x[a], x[b], pairs["branch"])
     out = {"a": start, "b": end, "pid_a": pid[a], "pid_b": pid[b],
            "normal_force": pairs["normal_force"], "shear_force": pairs["shear_force"]}
     block = nl.current.history.numpy()[pairs["entry"]]
@@ -107,7 +103,7 @@ class VtuWriter:
         frame = len(self.frames)
         rank = self.comm.rank
         owned = sim.particles.owned_count
-        x = sim.cell_positions(sim.owned("position").copy())
+        x = sim.boundary.wrapped(sim.owned("position").copy())
         point_data = {
             "radius": sim.owned("radius").copy(), "pid": sim.owned("pid").copy(),
             "rank": np.full(owned, rank, dtype=np.int32),
@@ -145,7 +141,7 @@ class VtuWriter:
             for name in ("particles", "contacts"):
                 _pvd(self.directory / f"{name}.pvd",
                      [(t, f"{name}_{f:05d}.pvtu") for t, f in self.frames])
-            box = "cell" if sim.periodic else "walls"
+            box = sim.boundary.frame_name
             _pvd(self.directory / f"{box}.pvd",
                  [(t, f"{box}_{f:05d}.vtu") for t, f in self.frames])
         else:
@@ -160,7 +156,7 @@ class VtuWriter:
                              lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
         quads = np.array([[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6],
                           [0, 1, 3, 2], [4, 5, 7, 6]])
-        box = "cell" if sim.periodic else "walls"
+        box = sim.boundary.frame_name
         meshio.write(self.directory / f"{box}_{frame:05d}.vtu",
                      meshio.Mesh(corners, [("quad", quads)],
                                  cell_data={"wall": [np.arange(6, dtype=np.int32)],

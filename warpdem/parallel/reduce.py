@@ -10,6 +10,7 @@
 """
 
 import math
+import time
 
 import numpy as np
 from mpi4py import MPI
@@ -54,3 +55,65 @@ def rounded_sum(comm: MPI.Comm, columns: np.ndarray) -> np.ndarray:
 def max_all(comm: MPI.Comm, value: float) -> float:
     """Largest value over ranks."""
     return value if comm.size == 1 else comm.allreduce(value, op=MPI.MAX)
+
+
+class StepReduction:
+    """The collective that ends a step: int64 values summed over ranks, the last ``maxed`` of
+    them MAXed instead, started (``start``) after the integration and completed (``finish``)
+    after the next step's ghost refresh, so a step waits for the other ranks once. Through the
+    node's shared window when the ghost refresh goes that way (``Domain.post_sums``,
+    ``collect_sums``: the same integers, no MPI call), else one non-blocking Allreduce per
+    operation; each is O(log P).
+
+    Args:
+        comm: the ranks of the sample.
+        domain: their decomposition (warpdem/parallel/domain.py), for the shared window.
+        width: the most values a step reduces.
+    """
+
+    def __init__(self, comm: MPI.Comm, domain, width: int):
+        self.comm = comm
+        self.domain = domain
+        self.buffer = np.zeros(width, dtype=np.int64)
+        """This rank's values, written by the caller before ``start``."""
+        self._reduced = np.zeros(width, dtype=np.int64)
+        self._requests: list = []
+        self._in_window = False
+        self._values = self.buffer[:0]
+        self._maxed = 0
+        self.pending = False
+        """Whether a started reduction waits for ``finish``."""
+
+    def start(self, values: np.ndarray, maxed: int) -> None:
+        """Start reducing ``values`` (a leading view of ``buffer``)."""
+        count = len(values)
+        self._values, self._maxed = values, maxed
+        self._in_window = self.comm.size > 1 and self.domain.sums_shared
+        if self._in_window:
+            self.domain.post_sums(values)
+        elif self.comm.size > 1:
+            reduced = self._reduced
+            summed = count - maxed
+            self._requests = [self.comm.Iallreduce(values[:summed], reduced[:summed],
+                                                   op=MPI.SUM)]
+            if maxed:
+                self._requests.append(self.comm.Iallreduce(values[summed:], reduced[summed:count],
+                                                           op=MPI.MAX))
+        self.pending = True
+
+    def finish(self) -> tuple[np.ndarray, float]:
+        """Wait for the started reduction; return the reduced values (a view, valid until the
+        next ``start``) and the seconds spent waiting for the other ranks."""
+        count = len(self._values)
+        tick = time.perf_counter()
+        if self._in_window:
+            reduced = self._reduced[:count]
+            self.domain.collect_sums(reduced, maxed=self._maxed)
+        elif self._requests:
+            MPI.Request.Waitall(self._requests)
+            self._requests = []
+            reduced = self._reduced[:count]
+        else:
+            reduced = self._values
+        self.pending = False
+        return reduced, (time.perf_counter() - tick if self.comm.size > 1 else 0.0)
