@@ -43,6 +43,20 @@ def test_stiffness_cap_limits_an_update_to_a_fraction_of_the_cancelling_growth()
     assert RULE.multiplier(2e3, 1.0, k_p) == RULE.multiplier(2e3, 1.0)
 
 
+def test_cap_on_the_slow_updates_only_leaves_the_fast_growth_alone():
+    """With ``fast_capped`` False (walls, automatic cap) an update at the fast rate (p below
+    half the goal) grows as uncapped, one at the slow rate is capped as before."""
+    slow_only = ExpansionControl(goal_stress=10e3, goal_porosity=0.0, fast=1.003, slow=1.000025,
+                                 slow_fraction=0.5, growth_cap=0.5, fast_capped=False)
+    k_p = 1e8  # Pa
+    assert slow_only.multiplier(2e3, 1.0, k_p) == RULE.multiplier(2e3, 1.0)
+    # above half the goal: the slow rate would grow 0.000025 * 0.4 = 1e-5, the cap allows
+    # 0.5 * 4e3 / 1e9 = 2e-6
+    assert slow_only.multiplier(6e3, 1.0, 1e9) == pytest.approx(1.0 + 0.5 * 4e3 / 1e9,
+                                                               rel=1e-12)
+    assert slow_only.multiplier(6e3, 1.0, k_p) == RULE.multiplier(6e3, 1.0)
+
+
 def test_porosity_goal_grows_until_reached():
     """With a porosity goal: fast growth while the porosity is above it, none after."""
     rule = ExpansionControl(goal_stress=0.0, goal_porosity=0.4, fast=1.002, slow=1.0001,
@@ -51,10 +65,15 @@ def test_porosity_goal_grows_until_reached():
     assert rule.reached(0.0, 0.4, 0.01) and not rule.reached(0.0, 0.41, 0.01)
 
 
-def test_expansion_meets_its_stop_rule_on_a_small_sample():
+@pytest.mark.parametrize("settings", [[], ["prepare.expand_stress=1e4"],
+                                      ["material.contact_law='hertz_mindlin'"]],
+                         ids=["default", "10kPa", "hertz"])
+def test_expansion_meets_its_stop_rule_on_a_small_sample(settings):
     """The tiny preset's expansion ends at the goal stress (within the tolerance) with the
-    unbalanced force below its limit, well inside the step budget."""
-    config = load_config(preset="tiny")
+    unbalanced force below its limit, well inside the step budget: at its defaults, at a
+    10 kPa goal (15 times the overlap per slow update, which hovered before the slow updates
+    were capped) and with Hertz-Mindlin (docs/triaxial.md "The growth cap")."""
+    config = load_config(preset="tiny", assignments=settings)
     test = Triaxial(config, MPI.COMM_WORLD)
     test.generate()
     test.expand()

@@ -183,8 +183,9 @@ class PrepareConfig:
     growth_stiffness_cap: float = -1.0
     """Cap on one growth update as a fraction of the growth that would cancel the stress error,
     (goal - p) / K_p, with K_p = dp / d ln R estimated from the contact stiffness at the walls
-    or, in a periodic cell, of the whole cell (warpdem/apps/expansion.py); for stiff contacts
-    and periodic cells; 0 = off; -1 = automatic: off with walls, 0.5 in a periodic cell [-]."""
+    or, in a periodic cell, of the whole cell (warpdem/apps/expansion.py); a value caps every
+    update; 0 = off; -1 = automatic: 0.5 on the slow updates only with walls, 0.5 on every
+    update in a periodic cell (docs/triaxial.md "The growth cap") [-]."""
     growth_interval: int = 10
     """Steps between radius growth updates (YADE radiusControlInterval) [-]."""
     check_interval: int = 100
@@ -446,9 +447,8 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 """Named starting points: 'paper' = Table 1 of the paper (Chende sand, 10,000 particles);
 'quick' = 2,000 particles at the paper's quasi-static limit, an inertial number of 1e-3
 (planned from sample.radius_mean; under a minute on 2 cores); 'tiny' = a few
-hundred particles for tests, expanded straight to sigma_r (a 300-sphere cloud's collision
-pressure is of the order of 10 kPa, so at a 10 kPa goal its expansion hovers without
-jamming: warpdem/apps/expansion.py)."""
+hundred particles for tests, expanded straight to sigma_r with a fast slow multiplier
+(1.001: fewer steps; warpdem/apps/expansion.py)."""
 
 
 def _hint(word: str, options: list[str]) -> str:

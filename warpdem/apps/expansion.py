@@ -22,10 +22,11 @@ bounds it.
 
 The fast rate sets the porosity: the faster the cloud grows into its jammed state, the more
 it is agitated and compacted on the way (docs/validation.md measures the porosity against it).
-The wall stress of a growing cloud includes a collision pressure that grows with the rate; in
-a small sample at a low goal it can reach half the goal before any contact network exists,
-and the expansion then hovers without jamming (the tiny preset expands to sigma_r for this
-reason).
+The wall stress of a growing cloud includes a collision pressure that grows with the rate.
+Near the goal an uncapped slow update can grow the radii by more than the overlap the goal
+makes, and the stress then jumps across the goal at every update without settling (a small
+sample at a low goal with a large slow multiplier: the growth cap below, docs/triaxial.md "The
+growth cap").
 
 With a porosity goal the radii grow by the fast multiplier while the porosity is above the
 goal, by just what reaches it at the last update (in the fixed box the solid volume grows as
@@ -34,13 +35,17 @@ update to the next between records), and not at all once it is reached; the phas
 the sample has settled. (Growing at the fast rate until a record showed the goal overshot it:
 a cell grown to 0.39, checked every 100 steps, reached 0.366 at 7.5 MPa; docs/validation.md.)
 
-Optional stiffness cap (``growth_cap`` = prepare.growth_stiffness_cap > 0, for stiff contacts,
-docs/triaxial.md): an update's growth m - 1 is limited in size to
+Stiffness cap (``growth_cap``, prepare.growth_stiffness_cap, docs/triaxial.md "The growth
+cap"): an update's growth m - 1 is limited in size to
 growth_cap |sigma_goal - p| / K_p, a fraction of the growth that would cancel the stress error,
 with K_p = dp / d ln R of the packing estimated at the walls, the mean over the six walls of
 K_w R_mean / A (K_w the exact sum of the normal stiffnesses of the wall's contacts, A its
-area): the wall servo's rule (delta = error / stiffness) applied to the radii. Without wall
-contacts (K_p = 0) there is no cap, so the loose cloud grows at its rate.
+area): the wall servo's rule (delta = error / stiffness) applied to the radii, so the loop
+gain of the stress feedback is at most growth_cap. Without wall contacts (K_p = 0) there is no
+cap, so the loose cloud grows at its rate. With ``fast_capped`` False the cap acts on the slow
+updates only (near the goal, where an uncapped slow update can exceed the overlap at the goal
+and keep the sample agitated for good), and the fast growth that sets the porosity keeps its
+rate.
 """
 
 from dataclasses import dataclass
@@ -65,6 +70,8 @@ class ExpansionControl:
     slow_fraction: float
     growth_cap: float = 0.0
     """Fraction of (goal - p) / K_p an update may grow by; 0 = no cap [-]."""
+    fast_capped: bool = True
+    """Whether the cap acts on the fast updates too (else on the slow ones only)."""
 
     def multiplier(self, mean_stress: float, porosity: float, stiffness: float = 0.0) -> float:
         """Radius factor of the next update from the last step's mean wall stress [Pa], the
@@ -79,7 +86,8 @@ class ExpansionControl:
         rate = self.fast if mean_stress < self.slow_fraction * self.goal_stress else self.slow
         error = self.goal_stress - mean_stress
         growth = error / self.goal_stress * (rate - 1.0)
-        if self.growth_cap > 0.0 and stiffness > 0.0:
+        capped = self.fast_capped or rate == self.slow
+        if self.growth_cap > 0.0 and stiffness > 0.0 and capped:
             limit = self.growth_cap * abs(error) / stiffness
             growth = max(-limit, min(limit, growth))
         return 1.0 + growth

@@ -322,16 +322,19 @@ class Triaxial:
                                 goal_porosity=0.0 if by_stress else p.expand_porosity,
                                 fast=p.max_multiplier, slow=p.final_max_multiplier,
                                 slow_fraction=p.slow_stress_fraction,
-                                growth_cap=self.growth_cap())
+                                **self.growth_cap())
 
-    def growth_cap(self) -> float:
-        """prepare.growth_stiffness_cap resolved: automatic (-1) is off with walls and 0.5 in
-        a periodic cell, where the whole packing jams at once (no compliant wall layer) and
-        uncapped growth swings between jam and collapse (docs/periodic.md)."""
+    def growth_cap(self) -> dict:
+        """prepare.growth_stiffness_cap resolved (ExpansionControl's growth_cap and
+        fast_capped): a value caps every update; automatic (-1) is 0.5 on every update in a
+        periodic cell, where the whole packing jams at once (no compliant wall layer) and
+        uncapped growth swings between jam and collapse (docs/periodic.md), and 0.5 on the slow
+        updates only with walls (docs/triaxial.md "The growth cap")."""
         cap = self.config.prepare.growth_stiffness_cap
         if cap == -1.0:
-            return 0.5 if self.config.sample.boundary == "periodic" else 0.0
-        return cap
+            return {"growth_cap": 0.5,
+                    "fast_capped": self.config.sample.boundary == "periodic"}
+        return {"growth_cap": cap, "fast_capped": True}
 
     def expand(self, resume: bool = False) -> None:
         """Phase 1: radius expansion with fixed walls."""
