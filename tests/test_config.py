@@ -26,3 +26,20 @@ def test_building_settings_imports_no_warp():
     error, modules = done.stdout.strip().splitlines()
     assert error.startswith("material.shear_modulus = -1.0: must be a positive number")
     assert modules == "['warpdem.contact.keys']"
+
+
+def test_settings_import_no_other_layer():
+    """The import graph points one way: warpdem/config.py imports nothing of the package (the
+    laws and the protocol register their checks in it, docs/design.md "Layers")."""
+    import ast
+    from pathlib import Path
+
+    import warpdem.config
+
+    tree = ast.parse(Path(warpdem.config.__file__).read_text())
+    imported = [node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)]
+    imported += [alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                 for alias in node.names]
+    assert not [name for name in imported if name and name.startswith("warpdem")], imported
+    assert sorted(warpdem.config.LAW_CHECKS) == ["hertz_mindlin", "linear"]
+    assert len(warpdem.config.TEST_CHECKS) == 1

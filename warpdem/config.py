@@ -39,6 +39,15 @@ def _finite(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+LAW_CHECKS: dict = {}
+"""Each contact law's name and the check of its own material keys, run on every
+MaterialConfig; filled by warpdem/contact/keys.py when the package is imported (the settings
+import no law, protocol or Warp: those layers register their checks here)."""
+TEST_CHECKS: list = []
+"""Checks of a [test] table that need the protocol layer (its stage lines), run on every
+TestConfig; filled by warpdem/protocol.py when the package is imported."""
+
+
 @dataclass(frozen=True)
 class MaterialConfig:
     contact_law: str = "linear"
@@ -65,12 +74,10 @@ class MaterialConfig:
     """Grain Poisson's ratio nu [-] (hertz_mindlin)."""
 
     def __post_init__(self) -> None:
-        from warpdem.contact.keys import LAW_KEYS  # no Warp: settings define no kernel
-
-        require(self.contact_law in LAW_KEYS, "material.contact_law", self.contact_law,
-                f"one of {', '.join(repr(n) for n in LAW_KEYS)}"
-                f"{_hint(str(self.contact_law), list(LAW_KEYS))}")
-        for check in LAW_KEYS.values():
+        require(self.contact_law in LAW_CHECKS, "material.contact_law", self.contact_law,
+                f"one of {', '.join(repr(n) for n in LAW_CHECKS)}"
+                f"{_hint(str(self.contact_law), list(LAW_CHECKS))}")
+        for check in LAW_CHECKS.values():
             check(self)  # each law checks its own keys
         for key in ("friction_angle_deg", "generation_friction_angle_deg"):
             value = getattr(self, key)
@@ -343,9 +350,8 @@ class TestConfig:
         require(_finite(self.rate_ramp_steps) and (self.rate_ramp_steps == 0
                                                    or self.rate_ramp_steps >= 1),
                 "test.rate_ramp_steps", self.rate_ramp_steps, "0 (off) or >= 1 [steps]")
-        from warpdem.protocol import stages_for
-
-        stages_for(self)  # every stage line checked, one error line for a bad one
+        for check in TEST_CHECKS:
+            check(self)  # the protocol's: every stage line, one error line for a bad one
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ through the same stage loop and restart logic.
 
 from dataclasses import dataclass
 
-from warpdem.config import ConfigError, TestConfig
+from warpdem.config import TEST_CHECKS, ConfigError, TestConfig
 
 AXES = ("x", "y", "z")
 AXIS_KINDS = ("stress", "rate", "fixed", "volume", "mean_stress", "b_value")
@@ -294,3 +294,6 @@ def peak_stress(test: TestConfig, stages: list[Stage]) -> float:
             values.append(abs(stage.value) + (test.confining_pressure
                                               if stage.until == "deviator_stress" else 0.0))
     return max(values)
+
+
+TEST_CHECKS.append(stages_for)  # every TestConfig's stage lines (warpdem/config.py)

@@ -67,8 +67,9 @@ def read_cloud(path):
 
 
 lower, upper, spheres = read_cloud(args.cloud)
-O.materials.append(FrictMat(young=args.young, poisson=0.1, frictionAngle=math.radians(args.friction),
-                            density=2600.0, label="spheres"))
+O.materials.append(FrictMat(young=args.young, poisson=0.1,
+                            frictionAngle=math.radians(args.friction), density=2600.0,
+                            label="spheres"))
 O.materials.append(FrictMat(young=args.young, poisson=0.1, frictionAngle=0.0, density=0.0,
                             label="walls"))
 walls = utils.aabbWalls([Vector3(*lower), Vector3(*upper)], thickness=0, material="walls")
@@ -104,7 +105,8 @@ def set_goal(goal):
 
 
 def coordination():
-    count = sum(1 for i in O.interactions if i.isReal and i.id1 in sphere_set and i.id2 in sphere_set)
+    count = sum(1 for i in O.interactions
+                if i.isReal and i.id1 in sphere_set and i.id2 in sphere_set)
     return 2.0 * count / len(sphere_ids)
 
 

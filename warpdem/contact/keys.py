@@ -1,9 +1,10 @@
 """What the settings need of the contact laws, without Warp: each law's name and the check of
-its own material keys (warpdem/config.py runs them on every MaterialConfig, so building
-settings defines no kernel). A law's module (linear.py, hertz_mindlin.py) declares the rest
-and takes its check from here; warpdem/contact/registry.py checks both name lists agree."""
+its own material keys, registered in warpdem/config.py ``LAW_CHECKS``, which runs them on
+every MaterialConfig (so building settings defines no kernel). A law's module (linear.py,
+hertz_mindlin.py) declares the rest and takes its check from here; warpdem/contact/registry.py
+checks both name lists agree."""
 
-from warpdem.config import _finite, require
+from warpdem.config import LAW_CHECKS, _finite, require
 
 
 def check_linear(material) -> None:
@@ -24,3 +25,4 @@ def check_hertz_mindlin(material) -> None:
 
 LAW_KEYS = {"linear": check_linear, "hertz_mindlin": check_hertz_mindlin}
 """Each law's name and its key check."""
+LAW_CHECKS.update(LAW_KEYS)
