@@ -17,7 +17,7 @@ import time
 from mpi4py import MPI
 
 from warpdem.apps.triax import Triaxial
-from warpdem.cli import _init_warp
+from warpdem.device import init_warp
 from warpdem.config import load_config
 
 
@@ -33,7 +33,7 @@ def main() -> int:
                         stream=sys.stderr, format="%(message)s")
     for seed in args.seeds:
         config = load_config(None, args.preset, args.set + [f"sample.seed={seed}"])
-        _init_warp(config.run.device, False)
+        init_warp(config.run.device, verbose=False)
         test = Triaxial(config, comm)
         tick = time.perf_counter()
         test.generate()

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from warpdem.fabric import NETWORK_SERIES
 from warpdem.phases import SHEAR
 
 ELASTIC_STRAIN = 0.002
@@ -51,7 +52,8 @@ def secant_modulus_50(ea: np.ndarray, q: np.ndarray) -> float:
 
 
 def shear_curves(series: dict) -> dict:
-    """Strains and stresses of the shear rows, relative to the first shear row."""
+    """Strains and stresses of the shear rows, relative to the first shear row, and the
+    network series where the run recorded them (NaN on rows that did not take them)."""
     phase = np.asarray(series["phase"])
     rows = phase == SHEAR
     lower = np.asarray(series["wall_lower"])[rows]
@@ -63,7 +65,9 @@ def shear_curves(series: dict) -> dict:
     szz = np.asarray(series["stress_zz"])[rows]
     lateral = 0.5 * (sxx + syy)
     stage = np.asarray(series["stage"])[rows] if "stage" in series else np.zeros(len(sxx), int)
-    return {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
+    network = {name: np.asarray(series[name], dtype=float)[rows] for name in NETWORK_SERIES
+               if name in series}
+    return network | {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
             "axial_stress": szz, "lateral_stress": lateral, "deviator_stress": szz - lateral,
             "stress_xx": sxx, "stress_yy": syy, "mean_stress": (sxx + syy + szz) / 3.0,
             "porosity": np.asarray(series["porosity"])[rows],
@@ -116,7 +120,39 @@ def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
     if test.mode == "constant_p" and len(c["mean_stress"]):
         deviation = np.abs(c["mean_stress"] - test.confining_pressure) / test.confining_pressure
         values["mean_stress_deviation_max"] = float(deviation.max())
-    return values
+    return values | network_summary(series, c, values.get("axial_strain_at_peak", math.nan))
+
+
+NETWORK_SUMMARY = ("fabric_anisotropy", "strong_fabric_anisotropy", "normal_force_anisotropy",
+                   "tangential_force_anisotropy", "stress_force_fabric", "rattler_fraction",
+                   "mechanical_coordination_number")
+"""The network series the summary gives at the start, the peak and the end of the shear."""
+
+
+def network_summary(series: dict, c: dict, peak_strain: float) -> dict:
+    """``NAME_initial``, ``NAME_peak``, ``NAME_final`` of each NETWORK_SUMMARY series, and the
+    stress ratio q / p there (``stress_ratio_...``, to compare with stress_force_fabric): the
+    first and last shear rows that took the network's values, and the one of them nearest the
+    peak's axial strain; null without any (docs/results.md)."""
+    out = {}
+    names = [*NETWORK_SUMMARY, "stress_ratio"]
+    rows = np.asarray(series["phase"]) == SHEAR
+    taken = np.isfinite(np.asarray(series.get("fabric_anisotropy", np.full(len(rows), np.nan)),
+                                   dtype=float)[rows])
+    where = np.nonzero(taken)[0]
+    if not len(where):
+        return {f"{name}_{when}": None for name in names
+                for when in ("initial", "peak", "final")}
+    p = np.where(c["mean_stress"] != 0.0, c["mean_stress"], np.nan)
+    columns = {name: np.asarray(series[name], dtype=float)[rows] for name in NETWORK_SUMMARY}
+    columns["stress_ratio"] = c["deviator_stress"] / p
+    strain = c["axial_strain"][where]
+    nearest = where[int(np.argmin(np.abs(strain - peak_strain)))] if math.isfinite(
+        peak_strain) else where[-1]
+    for when, row in (("initial", where[0]), ("peak", nearest), ("final", where[-1])):
+        for name in names:
+            out[f"{name}_{when}"] = float(columns[name][row])
+    return out
 
 
 def principal_stresses(c: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

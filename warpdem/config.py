@@ -403,6 +403,10 @@ class OutputConfig:
     """Steps between recorded rows of the time series [-]."""
     strain_interval: float = 1.0e-4
     """Axial strain between recorded rows during shear (at most record_interval steps) [-]."""
+    network_interval: int = 10
+    """Shear rows between the rows that take the contact network's values (fabric, force
+    anisotropies, rattlers: docs/triaxial.md "Fabric and networks"; NaN on the others); the
+    first and last row of each stage take them too [-]."""
     vtk_interval: int = 0
     """Steps between VTU frames; 0 = off."""
     plots: bool = True
@@ -415,6 +419,8 @@ class OutputConfig:
                 "output.record_interval", self.record_interval, "an integer >= 1")
         require(_finite(self.strain_interval) and 0 < self.strain_interval <= 0.05,
                 "output.strain_interval", self.strain_interval, "in (0, 0.05]")
+        require(isinstance(self.network_interval, int) and self.network_interval >= 1,
+                "output.network_interval", self.network_interval, "an integer >= 1")
         require(isinstance(self.vtk_interval, int) and self.vtk_interval >= 0,
                 "output.vtk_interval", self.vtk_interval, "an integer >= 0")
         require(isinstance(self.plots, bool), "output.plots", self.plots, "true or false")

@@ -134,3 +134,27 @@ def contact_stress(sim) -> np.ndarray:
     total = np.concatenate(sim.comm.allgather(np.concatenate(terms)))
     volume = float(np.prod(sim.walls.lengths))
     return np.array([math.fsum(total[:, axis]) for axis in range(3)]) / volume
+
+
+def network(sim) -> dict:
+    """The contact network's micromechanical values (warpdem/fabric.py ``network_values``) of
+    every touching sphere-sphere pair of all ranks. Collective; every rank gathers the pairs
+    and sorts them by pid pair, so every rank count gives the same bits."""
+    from warpdem.fabric import network_values
+
+    pairs = touching_pairs(sim)
+    pid = sim.particles.host("pid")
+    a, b = pid[pairs["row"]], pid[pairs["partner"]]
+    branch = pairs["branch"]
+    normal = branch / np.linalg.norm(branch, axis=1)[:, None] if len(branch) else branch
+    force = pairs["force"]
+    tangential = force - np.sum(force * normal, axis=1)[:, None] * normal
+    local = np.column_stack([a, b]).astype(np.int64)
+    values = np.column_stack([normal, pairs["normal_force"], tangential])
+    if sim.comm.size > 1:
+        local = np.concatenate(sim.comm.allgather(local))
+        values = np.concatenate(sim.comm.allgather(values))
+    order = np.lexsort((local[:, 1], local[:, 0]))
+    local, values = local[order], np.ascontiguousarray(values[order])
+    return network_values(local[:, 0], local[:, 1], values[:, 0:3], values[:, 3],
+                          values[:, 4:7], sim.global_count())

@@ -19,8 +19,12 @@ class Recorder:
     """Series computed from the walls by ``series`` (not stored)."""
 
     def add(self, **values) -> None:
+        """Append a row; a key the earlier rows lack (a run resumed from a checkpoint of an
+        earlier version) gets NaN on them."""
+        before = len(self.rows.get("step", []))
         for key, value in values.items():
-            self.rows.setdefault(key, []).append(value)
+            self.rows.setdefault(key, [np.full_like(np.asarray(value, dtype=float), np.nan)
+                                       ] * before).append(value)
 
     @classmethod
     def from_series(cls, series: dict) -> "Recorder":

@@ -10,7 +10,7 @@ import argparse
 
 from mpi4py import MPI
 
-from warpdem.api import _init_warp
+from warpdem.device import init_warp
 from warpdem.apps.triax import Triaxial
 from warpdem.config import load_config
 
@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--expanded", action="store_true")
     args = parser.parse_args()
     config = load_config(None, args.preset, args.set)
-    _init_warp(config.run.device)
+    init_warp(config.run.device, verbose=False)
     test = Triaxial(config, MPI.COMM_WORLD)
     test.generate()
     if args.expanded:

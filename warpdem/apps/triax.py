@@ -32,7 +32,9 @@ from warpdem.analysis import analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
-from warpdem.diagnostics import contact_stress, diagnostics, escaped, measure_contacts
+from warpdem.diagnostics import (contact_stress, diagnostics, escaped, measure_contacts,
+                                 network)
+from warpdem.fabric import NETWORK_SERIES
 from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, read_packing,
                              sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
@@ -241,8 +243,9 @@ class Triaxial:
         """sigma_xx, sigma_yy, sigma_zz of the last step [Pa] (each the mean of two walls)."""
         return self.sim.walls.axis_stresses(self.sim.boundary.face_force)
 
-    def record(self) -> dict:
-        """Append one row to the series (collective)."""
+    def record(self, network: bool = False) -> dict:
+        """Append one row to the series (collective); with ``network`` a shear row that takes
+        the contact network's values."""
         sim = self.sim
         d = diagnostics(sim)
         sxx, syy, szz = self.axis_stresses()
@@ -257,10 +260,17 @@ class Triaxial:
             coordination_number=d["coordination_number"], unbalanced_force=d["unbalanced_force"],
             kinetic_energy=d["kinetic_energy"], wall_lower=sim.walls.lower.copy(),
             wall_upper=sim.walls.upper.copy(), wall_force=sim.boundary.face_force.copy(),
-            wall_stiffness=sim.boundary.face_stiffness.copy())
+            wall_stiffness=sim.boundary.face_stiffness.copy(), **self._network_row(network))
         self._check_sanity(d, volume)
         d["porosity"] = porosity
         return d
+
+    def _network_row(self, take: bool) -> dict:
+        """The contact network's values of a row that takes them (warpdem/fabric.py;
+        collective), NaN on the others (docs/triaxial.md "Fabric and networks")."""
+        if not take:
+            return dict.fromkeys(NETWORK_SERIES, math.nan)
+        return network(self.sim)
 
     def _check_sanity(self, d: dict, volume: float) -> None:
         sim = self.sim
@@ -514,7 +524,7 @@ class Triaxial:
                          "next_progress": sim.step_count + c.run.progress_interval}
             self.begin_stage(0)
             sim.mark_shear_start()
-            self.record()
+            self.record(network=True)
             log.info("shear: %s, %d stage(s), at %g 1/s: about %d steps, a row every %d",
                      c.test.mode, len(self.stages), shear_rate(c.test, self.stages),
                      steps_total, interval)
@@ -527,7 +537,9 @@ class Triaxial:
             at_limit = abs(strain) >= limit
             due = (sim.step_count - loop["start"]) % loop["interval"] == 0
             if due or ended or at_limit:
-                self.record()
+                loop["rows"] = loop.get("rows", 0) + 1
+                self.record(network=ended or at_limit
+                            or loop["rows"] % c.output.network_interval == 0)
             if sim.step_count >= loop["next_progress"]:
                 loop["next_progress"] += c.run.progress_interval
                 done = sim.step_count - loop["start"]

@@ -31,10 +31,41 @@ def _angle(summary: dict, key: str) -> str:
     return f"{value:.1f} deg" if isinstance(value, float) else "n/a"
 
 
+def _network_plot(plt, directory: Path, curves: dict, ea: np.ndarray, title: str) -> Path:
+    """network.png: q / p beside the stress-force-fabric 2/5 (a_c + a_n + a_t), the
+    anisotropies, and the rattler fraction and mechanical coordination, against eps_a, on the
+    rows that took the network's values (docs/triaxial.md "Fabric and networks")."""
+    taken = np.isfinite(curves["fabric_anisotropy"])
+    x = ea[taken]
+    p = np.where(curves["mean_stress"] != 0.0, curves["mean_stress"], np.nan)
+    fig, (top, middle, bottom) = plt.subplots(3, 1, figsize=(6, 9), sharex=True)
+    top.plot(ea, curves["deviator_stress"] / p, "k-", label="q / p")
+    top.plot(x, curves["stress_force_fabric"][taken], "r--",
+             label="2/5 (a_c + a_n + a_t)")
+    top.set_ylabel("stress ratio [-]")
+    top.set_title(f"contact network: {title}")
+    top.legend()
+    for name, label in (("fabric_anisotropy", "a_c"), ("strong_fabric_anisotropy",
+                                                       "a_c strong"),
+                        ("normal_force_anisotropy", "a_n"),
+                        ("tangential_force_anisotropy", "a_t")):
+        middle.plot(x, curves[name][taken], label=label)
+    middle.set_ylabel("anisotropy [-]")
+    middle.legend()
+    bottom.plot(x, curves["mechanical_coordination_number"][taken], "k-", label="Z_m")
+    bottom.set_ylabel("mechanical coordination [-]")
+    twin = bottom.twinx()
+    twin.plot(x, 100 * curves["rattler_fraction"][taken], "b:", label="rattlers")
+    twin.set_ylabel("rattlers [%]", color="b")
+    bottom.set_xlabel("axial strain [%]")
+    return _save(fig, directory / "network.png")
+
+
 def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path]:
     """response.png (q and eps_v against eps_a, the paper's Figure 3) and stress_path.png
-    (q against p) for every mode; loops.png and cycles.png for cyclic tests, oedometer.png
-    (K0 path and e - log sigma'_v) for oedometer tests. ``test``: the TestConfig."""
+    (q against p) for every mode; network.png where the network was recorded; loops.png and
+    cycles.png for cyclic tests, oedometer.png (K0 path and e - log sigma'_v) for oedometer
+    tests. ``test``: the TestConfig."""
     plt = _pyplot()
     directory.mkdir(parents=True, exist_ok=True)
     ea = 100 * curves["axial_strain"]
@@ -85,6 +116,9 @@ def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path
                 c.set_ylabel("volumetric strain [%]")
             c.set_xlabel("cycle")
             written.append(_save(fig, directory / "cycles.png"))
+
+    if "fabric_anisotropy" in curves and np.isfinite(curves["fabric_anisotropy"]).any():
+        written.append(_network_plot(plt, directory, curves, ea, title))
 
     if test.mode == "oedometer":
         sv, sh = curves["axial_stress"], curves["lateral_stress"]

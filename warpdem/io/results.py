@@ -20,7 +20,9 @@ from warpdem.io.outdir import atomic_path
 CURVE_COLUMNS = ["step", "time", "phase", "stage", "axial_strain", "volumetric_strain",
                  "stress_xx",
                  "stress_yy", "stress_zz", "deviator_stress", "mean_stress", "porosity",
-                 "coordination_number", "unbalanced_force"]
+                 "coordination_number", "unbalanced_force", "fabric_anisotropy",
+                 "normal_force_anisotropy", "tangential_force_anisotropy", "stress_force_fabric",
+                 "rattler_fraction", "mechanical_coordination_number"]
 
 
 def versions() -> dict:
