@@ -43,6 +43,7 @@ def assert_same_results(a: Path, b: Path) -> None:
     series_b, final_b, _ = read_results(b / "results.h5")
     assert set(series_a) == set(series_b)
     for name in series_a:
-        assert np.array_equal(series_a[name], series_b[name]), f"series {name} differs"
+        assert np.array_equal(series_a[name], series_b[name], equal_nan=True), \
+            f"series {name} differs"
     for name in final_a:
         assert np.array_equal(final_a[name], final_b[name]), f"final {name} differs"

@@ -41,8 +41,8 @@ def test_a_scripted_test_gives_the_clis_bits(tmp_path):
     series, final, _ = read_results(tmp_path / "api" / "results.h5")
     want, want_final, _ = read_results(tmp_path / "cli" / "results.h5")
     for name in want:
-        assert np.array_equal(series[name], want[name]), name
-        assert np.array_equal(result.series[name], want[name]), name
+        assert np.array_equal(series[name], want[name], equal_nan=True), name
+        assert np.array_equal(result.series[name], want[name], equal_nan=True), name
     for name in want_final:
         assert np.array_equal(final[name], want_final[name]), name
     summary = json.loads((tmp_path / "cli" / "summary.json").read_text())

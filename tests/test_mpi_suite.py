@@ -69,7 +69,8 @@ def test_triax_is_bit_identical_on_1_to_4_ranks(tmp_path, law):
         other_series, other_final, attrs = runs[ranks]
         assert attrs["ranks"] == (2 if ranks == "gather" else ranks)
         for name, values in series.items():
-            assert np.array_equal(values, other_series[name]), f"{name} differs on {ranks} ranks"
+            assert np.array_equal(values, other_series[name], equal_nan=True), \
+                f"{name} differs on {ranks} ranks"
         for name, values in final.items():
             assert np.array_equal(values, other_final[name]), f"final {name} differs on {ranks}"
 
