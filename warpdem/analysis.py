@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from warpdem.critical import KEYS as CRITICAL_KEYS
+from warpdem.critical import critical_values
 from warpdem.fabric import NETWORK_SERIES
 from warpdem.phases import SHEAR
 
@@ -120,6 +122,11 @@ def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
     if test.mode == "constant_p" and len(c["mean_stress"]):
         deviation = np.abs(c["mean_stress"] - test.confining_pressure) / test.confining_pressure
         values["mean_stress_deviation_max"] = float(deviation.max())
+    if test.drainage == "drained" and test.mode != "cyclic":
+        values |= critical_values(c["axial_strain"], c["deviator_stress"], c["mean_stress"],
+                                  c["porosity"])
+    else:
+        values |= dict.fromkeys(CRITICAL_KEYS)
     return values | network_summary(series, c, values.get("axial_strain_at_peak", math.nan))
 
 

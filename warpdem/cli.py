@@ -318,6 +318,7 @@ def _sweep(args, comm) -> int:
         if comm.rank == 0:
             sweep.write_table(out / "sweep.csv", rows, keys)
             sweep.write_sweep_plots(out, rows, keys)
+            sweep.write_critical_state(out / "critical_state.json", rows)
             print(f"{len(rows)} tests; table in {out / 'sweep.csv'}")
         return _study_failures(comm, rows)
 

@@ -49,7 +49,9 @@ MODE_KEYS = ["drainage", "stages_completed", "mean_effective_stress_final",
              "phase_transformation_axial_strain", "cycles_completed", "liquefaction_cycle", "k0",
              "axial_stress_reached", "constrained_modulus", "compression_index",
              "swelling_index", "void_ratio_initial", "void_ratio_final", "b_value_at_peak",
-             "lode_angle_deg", "mean_stress_deviation_max"]
+             "lode_angle_deg", "mean_stress_deviation_max",
+             "critical_state_reached", "critical_stress_ratio", "critical_mean_stress",
+             "critical_void_ratio"]
 """Scalar summary keys of the loading protocols (docs/results.md), in sweep.csv when a test
 has them."""
 
@@ -274,6 +276,33 @@ def failures(rows: list[dict]) -> list[str]:
     """One line per failed test of a study's rows."""
     return [f"test {row['name']!r}: {row['status']}: {row.get('error')}" for row in rows
             if row.get("status", "finished") != "finished"]
+
+
+def write_critical_state(path: Path, rows: list[dict]) -> dict:
+    """critical_state.json: the critical state line through the finished tests that reached
+    the critical state, M, and each test's state parameter (warpdem/critical.py); returns
+    it."""
+    from warpdem.critical import critical_state_line, state_parameter
+
+    reached = [row for row in rows if row.get("critical_state_reached")]
+    line = critical_state_line([row["critical_mean_stress"] for row in reached],
+                               [row["critical_void_ratio"] for row in reached])
+    ratios = [row["critical_stress_ratio"] for row in reached]
+    tests = []
+    for row in rows:
+        n = row.get("porosity_initial")
+        e_0 = n / (1.0 - n) if isinstance(n, float) else None
+        tests.append({"name": row["name"], "critical_state_reached":
+                      row.get("critical_state_reached"), "void_ratio_initial": e_0,
+                      "confining_pressure": row.get("confining_pressure"),
+                      "state_parameter": state_parameter(e_0, row["confining_pressure"], line)
+                      if e_0 is not None and row.get("confining_pressure") else None})
+    table = {"tests_at_critical_state": len(reached),
+             "critical_stress_ratio": sum(ratios) / len(ratios) if ratios else None,
+             **line, "reference_pressure": 1.0e3, "tests": tests}
+    with outdir.atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(table, indent=2) + "\n")
+    return table
 
 
 def write_table(path: Path, rows: list[dict], keys: list[str]) -> None:

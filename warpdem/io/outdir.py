@@ -39,7 +39,8 @@ from warpdem.config import ConfigError
 RUN_FILES = ("config.toml", "summary.json", "results.h5", "curves.csv", "checkpoint.h5",
              "plots", "vtk")
 """What a triaxial run writes into its output directory."""
-STUDY_FILES = ("sweep.csv", "plots", "calibration.csv", "calibrated.toml", "tests")
+STUDY_FILES = ("sweep.csv", "critical_state.json", "plots", "calibration.csv",
+               "calibrated.toml", "tests")
 """What sweep and calibrate write into their output directory, beside the tests' folders."""
 TEMPORARY_SUFFIX = ".tmp"
 """Files being written are named NAME.tmp and renamed when complete."""
