@@ -105,3 +105,26 @@ def test_strong_and_weak_networks_split_at_the_mean_normal_force():
     assert values["strong_contact_fraction"] == 0.5
     assert values["strong_fabric_anisotropy"] == pytest.approx(7.5)
     assert values["weak_fabric_anisotropy"] < 0.0
+
+
+def test_sphere_stresses_sum_to_the_sample_contact_stress():
+    """On the tiny preset after its expansion (walls, 300 spheres): sum over spheres of
+    V_p sigma_p (Love-Weber per sphere, contacts split at their contact points) equals V times
+    the sample's contact stress (warpdem/diagnostics.py contact_stress, both from the same
+    contact forces; 1e-9 relative: two summation orders of 10^3 terms)."""
+    from mpi4py import MPI
+
+    from warpdem.apps.triax import Triaxial
+    from warpdem.config import load_config
+    from warpdem.diagnostics import contact_stress, gathered_contacts, sphere_stresses
+
+    test = Triaxial(load_config(preset="tiny"), MPI.COMM_WORLD)
+    test.generate()
+    test.expand()
+    sim = test.sim
+    stress = sphere_stresses(sim, gathered_contacts(sim))
+    volume = 4.0 / 3.0 * np.pi * sim.owned("radius") ** 3
+    total = np.einsum("p,pij->ij", volume, stress)
+    expected = contact_stress(sim) * float(np.prod(sim.walls.lengths))
+    assert np.allclose(np.diag(total), expected, rtol=1e-9, atol=0.0)
+    assert np.all(np.diag(total) > 0.0)  # compression positive

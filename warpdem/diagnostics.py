@@ -136,25 +136,67 @@ def contact_stress(sim) -> np.ndarray:
     return np.array([math.fsum(total[:, axis]) for axis in range(3)]) / volume
 
 
-def network(sim) -> dict:
-    """The contact network's micromechanical values (warpdem/fabric.py ``network_values``) of
-    every touching sphere-sphere pair of all ranks. Collective; every rank gathers the pairs
-    and sorts them by pid pair, so every rank count gives the same bits."""
-    from warpdem.fabric import network_values
-
+def gathered_contacts(sim) -> dict:
+    """Every touching sphere-sphere contact of all ranks, sorted by pid pair, on every rank
+    (collective; the same bits on any rank count): ``pid_a`` < ``pid_b``, the unit ``normal``
+    from a to b, the normal and tangential components of the force on b, ``normal_force`` [N]
+    and ``tangential_force`` [N] (vectors), and the centre ``distance`` |d| [m]."""
     pairs = touching_pairs(sim)
     pid = sim.particles.host("pid")
     a, b = pid[pairs["row"]], pid[pairs["partner"]]
     branch = pairs["branch"]
-    normal = branch / np.linalg.norm(branch, axis=1)[:, None] if len(branch) else branch
+    distance = np.linalg.norm(branch, axis=1)
+    normal = branch / distance[:, None] if len(branch) else branch
     force = pairs["force"]
-    tangential = force - np.sum(force * normal, axis=1)[:, None] * normal
+    # the components of the force applied, so the network's stresses sum to contact_stress
+    # (the law's reported normal force differs by up to about 1e-5 of it: the tangential
+    # spring, turned with the contact, keeps a small part along the current normal)
+    normal_force = np.sum(force * normal, axis=1)
+    tangential = force - normal_force[:, None] * normal
     local = np.column_stack([a, b]).astype(np.int64)
-    values = np.column_stack([normal, pairs["normal_force"], tangential])
+    values = np.column_stack([normal, normal_force, tangential, distance])
     if sim.comm.size > 1:
         local = np.concatenate(sim.comm.allgather(local))
         values = np.concatenate(sim.comm.allgather(values))
     order = np.lexsort((local[:, 1], local[:, 0]))
     local, values = local[order], np.ascontiguousarray(values[order])
-    return network_values(local[:, 0], local[:, 1], values[:, 0:3], values[:, 3],
-                          values[:, 4:7], sim.global_count())
+    return {"pid_a": local[:, 0], "pid_b": local[:, 1], "normal": values[:, 0:3],
+            "normal_force": values[:, 3], "tangential_force": values[:, 4:7],
+            "distance": values[:, 7]}
+
+
+def network(sim) -> dict:
+    """The contact network's micromechanical values (warpdem/fabric.py ``network_values``) of
+    every touching sphere-sphere pair of all ranks (collective, ``gathered_contacts``)."""
+    from warpdem.fabric import network_values
+
+    c = gathered_contacts(sim)
+    return network_values(c["pid_a"], c["pid_b"], c["normal"], c["normal_force"],
+                          c["tangential_force"], sim.global_count())
+
+
+def sphere_stresses(sim, contacts: dict) -> np.ndarray:
+    """The Love-Weber stress of each owned sphere [Pa], shape (owned, 3, 3), compression
+    positive: sigma_p = (1/V_p) sum over its contacts of f (x) l n, f the force on the
+    partner of the lower-pid sphere, n the normal from it, l the distance from the sphere's
+    centre to the contact point (l_a = R_a - u / 2, l_b = R_b - u / 2 with the overlap u, so
+    l_a + l_b = |d|), plus the diagonal sphere-wall terms of ``contact_stress``. The spheres'
+    V_p sigma_p sum to the sample's contact stress times its volume (docs/triaxial.md "Fabric
+    and networks"). ``contacts``: ``gathered_contacts(sim)``; collective."""
+    spheres = sim.global_count()
+    radius = sim.gather(["radius"])["radius"]
+    a, b = contacts["pid_a"], contacts["pid_b"]
+    overlap = radius[a] + radius[b] - contacts["distance"]
+    n = contacts["normal"]
+    force = contacts["normal_force"][:, None] * n + contacts["tangential_force"]
+    outer = force[:, :, None] * n[:, None, :]
+    moment = np.zeros((spheres, 3, 3))
+    np.add.at(moment, a, outer * (radius[a] - 0.5 * overlap)[:, None, None])
+    np.add.at(moment, b, outer * (radius[b] - 0.5 * overlap)[:, None, None])
+    pid = sim.owned("pid")
+    mine = moment[pid]
+    walls = sim.boundary.wall_contact_terms(sim.kernels, sim.particles, sim.params)
+    if walls is not None:
+        mine[:, [0, 1, 2], [0, 1, 2]] += walls
+    volume = 4.0 / 3.0 * np.pi * sim.owned("radius") ** 3
+    return mine / volume[:, None, None]

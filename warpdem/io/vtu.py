@@ -3,7 +3,10 @@
 Layout under ``DIR/vtk/``:
 - ``particles_FFFFF_RRRR.vtu``: owned particles of rank RRRR as vertex points with point data
   radius, pid, rank, velocity, angular_velocity, force, torque, coordination_number,
-  displacement (since the start of shear);
+  displacement (since the start of shear), stress (the sphere's Love-Weber stress [Pa], 9
+  components, compression positive), mean_stress [Pa] (its trace / 3) and rattler (1 for a
+  rattler: docs/triaxial.md "Fabric and networks"), so a shear band and the force-bearing
+  skeleton show in ParaView;
 - ``contacts_FFFFF_RRRR.vtu``: the touching pairs whose lower-pid sphere this rank owns, as line
   cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N]
   and the contact law's history outputs (both laws: rolling_moment [N m]) (force chains);
@@ -112,7 +115,7 @@ class VtuWriter:
             "force": sim.owned("force").copy(), "torque": sim.owned("torque").copy(),
             "coordination_number": sim.owned("contact_number").astype(np.int32),
             "displacement": sim.owned("position") - sim.owned("position_start"),
-        }
+        } | _sphere_network(sim)
         net = contact_network(sim)
         lines = len(net["pid_a"])
         cell_data = {k: v for k, v in net.items() if k not in ("a", "b")}  # the line ends
@@ -162,3 +165,17 @@ class VtuWriter:
                                  cell_data={"wall": [np.arange(6, dtype=np.int32)],
                                             "normal_stress": [np.asarray(stresses, float)]}),
                      binary=True, compression=None)
+
+
+def _sphere_network(sim) -> dict:
+    """Per owned sphere its Love-Weber stress (9 components) and mean stress [Pa] and its
+    rattler flag (collective: the network is gathered, warpdem/diagnostics.py)."""
+    from warpdem.diagnostics import gathered_contacts, sphere_stresses
+    from warpdem.fabric import rattlers
+
+    contacts = gathered_contacts(sim)
+    stress = sphere_stresses(sim, contacts)
+    rattler = rattlers(contacts["pid_a"], contacts["pid_b"], sim.global_count())
+    return {"stress": stress.reshape(len(stress), 9),
+            "mean_stress": np.trace(stress, axis1=1, axis2=2) / 3.0,
+            "rattler": rattler[sim.owned("pid")].astype(np.int32)}
