@@ -128,3 +128,17 @@ def test_sphere_stresses_sum_to_the_sample_contact_stress():
     expected = contact_stress(sim) * float(np.prod(sim.walls.lengths))
     assert np.allclose(np.diag(total), expected, rtol=1e-9, atol=0.0)
     assert np.all(np.diag(total) > 0.0)  # compression positive
+
+
+def test_rose_of_isotropic_and_of_axial_normals():
+    """Nearly uniform normals have density 1 in every bin of the rose (per unit solid angle,
+    relative to isotropy; the Fibonacci set's error is O(1/N) per bin, the smallest bin
+    holding 760 of 200,000 points) and a uniform force 1 in every bin; normals along +-z
+    fill the first bin only, at 1 / (1 - cos 5 deg)."""
+    n = fibonacci_normals(200_000)
+    density, force = fabric.rose(n, np.full(len(n), 2.0))
+    assert np.allclose(density, 1.0, atol=0.01) and np.allclose(force, 1.0)
+    axial = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]])
+    density, force = fabric.rose(axial, np.ones(2))
+    assert density[0] == pytest.approx(1.0 / (1.0 - np.cos(np.radians(5.0))))
+    assert np.all(density[1:] == 0.0) and np.isnan(force[1:]).all()

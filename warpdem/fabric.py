@@ -19,6 +19,10 @@ normal force f_n [N] and its tangential force vector f_t [N] (on b):
   (positive in triaxial compression, negative in extension);
 - the strong and weak networks: the contacts whose normal force is above the mean, and the
   others, each with its own fabric anisotropy;
+- the rose of the normals: their density by the angle theta to the z axis (n and -n alike,
+  ROSE_BINS bins of equal width over 0-90 deg), per unit solid angle and relative to an
+  isotropic network (1 everywhere: E(n) 4 pi), and the mean normal force in each bin over
+  the mean of all;
 - rattlers: spheres with fewer than two sphere-sphere contacts, removed recursively (a
   sphere left with one contact by a removal is a rattler too); the mechanical coordination
   number 2 C' / N' over the C' contacts between the N' spheres that are not rattlers
@@ -98,6 +102,28 @@ def anisotropies(normals: np.ndarray, normal_force: np.ndarray, tangential_force
             "a_t": DEVIATOR_FACTOR * deviator(chi_t) / f_0, "mean_normal_force": f_0}
 
 
+ROSE_BINS = 18
+"""Bins of the rose over 0-90 deg from the z axis (5 deg each)."""
+
+
+def rose(normals: np.ndarray, normal_force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The normals' density by angle to the z axis relative to an isotropic network, and the
+    mean normal force in each bin over the mean of all (NaN in an empty bin), ROSE_BINS each."""
+    edges = np.linspace(0.0, 0.5 * np.pi, ROSE_BINS + 1)
+    if len(normals) == 0:
+        return np.full(ROSE_BINS, np.nan), np.full(ROSE_BINS, np.nan)
+    theta = np.arccos(np.minimum(1.0, np.abs(normals[:, 2])))
+    index = np.minimum(np.searchsorted(edges, theta, side="right") - 1, ROSE_BINS - 1)
+    count = np.bincount(index, minlength=ROSE_BINS)
+    share = np.cos(edges[:-1]) - np.cos(edges[1:])  # of the hemisphere's solid angle
+    force = np.bincount(index, weights=normal_force, minlength=ROSE_BINS)
+    mean = float(np.mean(normal_force))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        by_bin = np.where(count > 0, force / np.maximum(count, 1) / mean, np.nan) \
+            if mean > 0.0 else np.full(ROSE_BINS, np.nan)
+    return count / len(normals) / share, by_bin
+
+
 def rattlers(pid_a: np.ndarray, pid_b: np.ndarray, spheres: int) -> np.ndarray:
     """Which of the spheres 0..spheres-1 (pids) are rattlers (bool): fewer than two contacts
     among the pairs (pid_a, pid_b), removed recursively."""
@@ -144,6 +170,7 @@ def network_values(pid_a: np.ndarray, pid_b: np.ndarray, normals: np.ndarray,
         "stress_force_fabric": 0.4 * (a_c + a_n + a_t),
         "rattler_fraction": float(rattler.mean()) if spheres else np.nan,
         "mechanical_coordination_number": 2.0 * int(kept.sum()) / bearing if bearing else 0.0,
+        **dict(zip(("normal_rose", "normal_force_rose"), rose(normals, normal_force))),
     }
 
 
@@ -151,5 +178,14 @@ NETWORK_SERIES = ("fabric_xx", "fabric_yy", "fabric_zz", "fabric_xy", "fabric_xz
                   "fabric_anisotropy", "fabric_direction_deg", "strong_fabric_anisotropy",
                   "weak_fabric_anisotropy", "strong_contact_fraction", "normal_force_anisotropy",
                   "tangential_force_anisotropy", "stress_force_fabric", "rattler_fraction",
-                  "mechanical_coordination_number")
-"""The series ``network_values`` gives, in order (NaN on rows that do not take them)."""
+                  "mechanical_coordination_number", "normal_rose", "normal_force_rose")
+"""The series ``network_values`` gives, in order (NaN on rows that do not take them); the two
+roses have ROSE_BINS values a row."""
+
+
+def missing_row() -> dict:
+    """The network series of a row that takes none: NaN, the roses a NaN per bin."""
+    row = dict.fromkeys(NETWORK_SERIES, np.nan)
+    row["normal_rose"] = np.full(ROSE_BINS, np.nan)
+    row["normal_force_rose"] = np.full(ROSE_BINS, np.nan)
+    return row

@@ -34,7 +34,7 @@ from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
 from warpdem.diagnostics import (contact_stress, diagnostics, escaped, measure_contacts,
                                  network)
-from warpdem.fabric import NETWORK_SERIES
+from warpdem.fabric import missing_row
 from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, read_packing,
                              sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
@@ -269,7 +269,7 @@ class Triaxial:
         """The contact network's values of a row that takes them (warpdem/fabric.py;
         collective), NaN on the others (docs/triaxial.md "Fabric and networks")."""
         if not take:
-            return dict.fromkeys(NETWORK_SERIES, math.nan)
+            return missing_row()
         return network(self.sim)
 
     def _check_sanity(self, d: dict, volume: float) -> None:

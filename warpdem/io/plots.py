@@ -61,6 +61,34 @@ def _network_plot(plt, directory: Path, curves: dict, ea: np.ndarray, title: str
     return _save(fig, directory / "network.png")
 
 
+def _rose_plot(plt, directory: Path, curves: dict, summary: dict, title: str) -> Path:
+    """rose.png: the contact normals' density and the mean normal force by direction in the
+    axial plane (z up) at the start, the peak and the end of the shear (the network rows
+    nearest them), each relative to an isotropic network."""
+    taken = np.nonzero(np.isfinite(curves["fabric_anisotropy"]))[0]
+    strain = np.abs(curves["axial_strain"])
+    peak = summary.get("axial_strain_at_peak")
+    at_peak = taken[np.argmin(np.abs(strain[taken] - abs(peak)))] if isinstance(
+        peak, float) else taken[-1]
+    bins = curves["normal_rose"].shape[1]
+    theta = (np.arange(bins) + 0.5) * 0.5 * np.pi / bins  # from the z axis
+    # the four quadrants of the axial plane, as a closed curve
+    angle = np.concatenate([theta, np.pi - theta[::-1], np.pi + theta, 2 * np.pi - theta[::-1]])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5), subplot_kw={"projection": "polar"})
+    for ax, name, label in ((axes[0], "normal_rose", "contact normals"),
+                            (axes[1], "normal_force_rose", "mean normal force")):
+        for row, when in ((taken[0], "start"), (at_peak, "peak"), (taken[-1], "end")):
+            v = curves[name][row]
+            radius = np.concatenate([v, v[::-1], v, v[::-1]])
+            ax.plot(np.append(angle, angle[0]), np.append(radius, radius[0]),
+                    label=f"{when} (eps_a {100 * strain[row]:.1f} %)")
+        ax.set_theta_zero_location("N")
+        ax.set_title(f"{label} by direction\n(relative to isotropy; z up)")
+    axes[1].legend(loc="lower left", bbox_to_anchor=(0.6, -0.15), fontsize=8)
+    fig.suptitle(title)
+    return _save(fig, directory / "rose.png")
+
+
 def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path]:
     """response.png (q and eps_v against eps_a, the paper's Figure 3) and stress_path.png
     (q against p) for every mode; network.png where the network was recorded; loops.png and
@@ -119,6 +147,8 @@ def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path
 
     if "fabric_anisotropy" in curves and np.isfinite(curves["fabric_anisotropy"]).any():
         written.append(_network_plot(plt, directory, curves, ea, title))
+        if "normal_rose" in curves:
+            written.append(_rose_plot(plt, directory, curves, summary, title))
 
     if test.mode == "oedometer":
         sv, sh = curves["axial_stress"], curves["lateral_stress"]
