@@ -142,3 +142,47 @@ def test_rose_of_isotropic_and_of_axial_normals():
     density, force = fabric.rose(axial, np.ones(2))
     assert density[0] == pytest.approx(1.0 / (1.0 - np.cos(np.radians(5.0))))
     assert np.all(density[1:] == 0.0) and np.isnan(force[1:]).all()
+
+
+def test_non_affine_motion_of_an_affine_and_of_a_local_displacement():
+    """D2_min (Falk and Langer) of the tiny preset's expanded packing deformed affinely
+    (x -> c + F (x - c), 0.5-1 % compressions and shears, positions set directly) is zero to
+    rounding (1e-12 of R^2: sum |d|^2 - tr(X Y^-1 X^T) cancels terms of about 4 R^2 per
+    contact, against D2 ~ 1e-5 for the local motion below); moving one sphere
+    by 1 % of the mean radius gives it and its partners a positive D2_min, the others none."""
+    from mpi4py import MPI
+
+    from warpdem.apps.triax import Triaxial
+    from warpdem.config import load_config
+    from warpdem.diagnostics import gathered_contacts, non_affine_motion
+
+    test = Triaxial(load_config(preset="tiny"), MPI.COMM_WORLD)
+    test.generate()
+    test.expand()
+    sim = test.sim
+    sim.mark_shear_start()
+    x0 = sim.owned("position").copy()
+    lengths = sim.walls.lengths.copy()
+    centre = 0.5 * (sim.walls.lower + sim.walls.upper)
+    # compression on every axis, so the contacts stay touching
+    f = np.array([[0.99, 0.004, 0.0], [0.0, 0.995, 0.003], [0.002, 0.0, 0.99]])
+    sim.particles.set_rows("position", centre + (x0 - centre) @ f.T)
+    d2 = non_affine_motion(sim, gathered_contacts(sim), lengths)
+    assert np.nanmax(d2) < 1e-12 and np.isfinite(d2).sum() > 150
+    moved = x0.copy()
+    r_mean = float(np.mean(sim.owned("radius")))
+    sim.particles.set_rows("position", x0)
+    contacts = gathered_contacts(sim)
+    pid = sim.owned("pid")
+    count = np.bincount(np.concatenate([contacts["pid_a"], contacts["pid_b"]]),
+                        minlength=len(pid))[pid]
+    row = int(np.argmax(count))  # a sphere with many partners (J fits any three exactly)
+    moved[row] += [0.01 * r_mean, 0.0, 0.0]
+    sim.particles.set_rows("position", moved)
+    contacts = gathered_contacts(sim)
+    d2 = non_affine_motion(sim, contacts, lengths)
+    partners = set(contacts["pid_b"][contacts["pid_a"] == pid[row]]) | set(
+        contacts["pid_a"][contacts["pid_b"] == pid[row]])
+    touched = np.isin(pid, list(partners | {pid[row]}))
+    assert count[row] >= 5 and d2[row] > 1e-6
+    assert np.nanmax(d2[~touched]) < 1e-12

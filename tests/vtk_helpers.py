@@ -7,7 +7,7 @@ import numpy as np
 
 PARTICLE_ARRAYS = {"radius": 1, "pid": 1, "rank": 1, "velocity": 3, "angular_velocity": 3,
                    "force": 3, "torque": 3, "coordination_number": 1, "displacement": 3,
-                   "stress": 9, "mean_stress": 1, "rattler": 1}
+                   "stress": 9, "mean_stress": 1, "rattler": 1, "non_affine_motion": 1}
 CONTACT_ARRAYS = ["pid_a", "pid_b", "normal_force", "shear_force", "rolling_moment"]
 
 

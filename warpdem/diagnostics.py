@@ -200,3 +200,50 @@ def sphere_stresses(sim, contacts: dict) -> np.ndarray:
         mine[:, [0, 1, 2], [0, 1, 2]] += walls
     volume = 4.0 / 3.0 * np.pi * sim.owned("radius") ** 3
     return mine / volume[:, None, None]
+
+
+def non_affine_motion(sim, contacts: dict, reference_lengths) -> np.ndarray:
+    """D2_min of each owned sphere since the start of shear (Falk and Langer 1998), over its
+    touching sphere-sphere contacts: with d and d_0 the branch vectors to its partners now and
+    at the reference, J = X Y^-1 (X = sum d (x) d_0, Y = sum d_0 (x) d_0) is the affine map that
+    fits them best and D2_min = (1/N) sum |d - J d_0|^2 = (1/N)(sum |d|^2 - tr(X Y^-1 X^T)),
+    over the mean radius squared [-]; NaN with fewer than four partners (J fits any three
+    exactly), or before the shear
+    (``reference_lengths`` None). d_0 is the same pair's branch from the stored positions at
+    the shear's start (``position_start``) and, across a periodic face, the image offset of
+    the box then (``reference_lengths`` [m]), so an affine deformation of the cell gives 0.
+    ``contacts``: ``gathered_contacts(sim)``; collective."""
+    spheres = sim.global_count()
+    state = sim.gather(["position", "position_start", "radius"])
+    pid = sim.owned("pid")
+    if reference_lengths is None:
+        return np.full(len(pid), np.nan)
+    a, b = contacts["pid_a"], contacts["pid_b"]
+    d = contacts["normal"] * contacts["distance"][:, None]
+    x, x0 = state["position"], state["position_start"]
+    length = np.asarray(sim.walls.lengths, dtype=float)
+    images = np.rint((d - (x[b] - x[a])) / length)  # k_b - k_a: zero with walls
+    d0 = x0[b] - x0[a] + images * np.asarray(reference_lengths, dtype=float)
+    cross = np.zeros((spheres, 3, 3))
+    gram = np.zeros((spheres, 3, 3))
+    square = np.zeros(spheres)
+    count = np.zeros(spheres)
+    outer_x = d[:, :, None] * d0[:, None, :]
+    outer_y = d0[:, :, None] * d0[:, None, :]
+    norm = np.sum(d * d, axis=1)
+    for side in (a, b):  # the partner's branch is -d, -d_0: the same products
+        np.add.at(cross, side, outer_x)
+        np.add.at(gram, side, outer_y)
+        np.add.at(square, side, norm)
+        np.add.at(count, side, 1.0)
+    cross, gram, square, count = cross[pid], gram[pid], square[pid], count[pid]
+    out = np.full(len(pid), np.nan)
+    ok = count >= 4
+    ok[ok] = np.abs(np.linalg.det(gram[ok])) > 1e-12 * np.einsum(
+        "pii->p", gram[ok]) ** 3
+    if ok.any():
+        fit = np.linalg.solve(gram[ok], np.transpose(cross[ok], (0, 2, 1)))  # Y^-1 X^T
+        explained = np.einsum("pij,pji->p", cross[ok], fit)
+        r_mean = float(np.mean(state["radius"]))
+        out[ok] = np.maximum(square[ok] - explained, 0.0) / count[ok] / r_mean**2
+    return out

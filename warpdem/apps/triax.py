@@ -309,7 +309,8 @@ class Triaxial:
 
             self.vtu = VtuWriter(self.output_dir, self.comm)
         measure_contacts(self.sim)  # fills the per-particle contact numbers
-        self.vtu.write(self.sim, self.stresses())
+        self.vtu.write(self.sim, self.stresses(),
+                       self.info.get("box_initial") if self.phase == SHEAR else None)
         self.next_frame = (self.sim.step_count // interval + 1) * interval
 
     def _end_line(self) -> None:

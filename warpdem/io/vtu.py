@@ -5,8 +5,9 @@ Layout under ``DIR/vtk/``:
   radius, pid, rank, velocity, angular_velocity, force, torque, coordination_number,
   displacement (since the start of shear), stress (the sphere's Love-Weber stress [Pa], 9
   components, compression positive), mean_stress [Pa] (its trace / 3) and rattler (1 for a
-  rattler: docs/triaxial.md "Fabric and networks"), so a shear band and the force-bearing
-  skeleton show in ParaView;
+  rattler: docs/triaxial.md "Fabric and networks") and non_affine_motion (D2_min since the
+  start of shear over the mean radius squared, NaN before it), so a shear band and the
+  force-bearing skeleton show in ParaView;
 - ``contacts_FFFFF_RRRR.vtu``: the touching pairs whose lower-pid sphere this rank owns, as line
   cells between the two centres, with cell data pid_a, pid_b, normal_force, shear_force [N]
   and the contact law's history outputs (both laws: rolling_moment [N m]) (force chains);
@@ -99,8 +100,9 @@ class VtuWriter:
             self.directory.mkdir(parents=True, exist_ok=True)
         comm.Barrier()
 
-    def write(self, sim, stresses: np.ndarray) -> None:
-        """Write one frame of the current state (collective)."""
+    def write(self, sim, stresses: np.ndarray, reference_lengths=None) -> None:
+        """Write one frame of the current state (collective); ``reference_lengths``: the box at
+        the shear's start [m] (D2_min's reference; None before the shear)."""
         import meshio
 
         frame = len(self.frames)
@@ -115,7 +117,7 @@ class VtuWriter:
             "force": sim.owned("force").copy(), "torque": sim.owned("torque").copy(),
             "coordination_number": sim.owned("contact_number").astype(np.int32),
             "displacement": sim.owned("position") - sim.owned("position_start"),
-        } | _sphere_network(sim)
+        } | _sphere_network(sim, reference_lengths)
         net = contact_network(sim)
         lines = len(net["pid_a"])
         cell_data = {k: v for k, v in net.items() if k not in ("a", "b")}  # the line ends
@@ -167,10 +169,11 @@ class VtuWriter:
                      binary=True, compression=None)
 
 
-def _sphere_network(sim) -> dict:
-    """Per owned sphere its Love-Weber stress (9 components) and mean stress [Pa] and its
-    rattler flag (collective: the network is gathered, warpdem/diagnostics.py)."""
-    from warpdem.diagnostics import gathered_contacts, sphere_stresses
+def _sphere_network(sim, reference_lengths) -> dict:
+    """Per owned sphere its Love-Weber stress (9 components) and mean stress [Pa], its rattler
+    flag and its D2_min since the shear's start (collective: the network is gathered,
+    warpdem/diagnostics.py)."""
+    from warpdem.diagnostics import gathered_contacts, non_affine_motion, sphere_stresses
     from warpdem.fabric import rattlers
 
     contacts = gathered_contacts(sim)
@@ -178,4 +181,5 @@ def _sphere_network(sim) -> dict:
     rattler = rattlers(contacts["pid_a"], contacts["pid_b"], sim.global_count())
     return {"stress": stress.reshape(len(stress), 9),
             "mean_stress": np.trace(stress, axis1=1, axis2=2) / 3.0,
-            "rattler": rattler[sim.owned("pid")].astype(np.int32)}
+            "rattler": rattler[sim.owned("pid")].astype(np.int32),
+            "non_affine_motion": non_affine_motion(sim, contacts, reference_lengths)}
