@@ -139,30 +139,22 @@ def contact_stress(sim) -> np.ndarray:
 def gathered_contacts(sim) -> dict:
     """Every touching sphere-sphere contact of all ranks, sorted by pid pair, on every rank
     (collective; the same bits on any rank count): ``pid_a`` < ``pid_b``, the unit ``normal``
-    from a to b, the normal and tangential components of the force on b, ``normal_force`` [N]
-    and ``tangential_force`` [N] (vectors), and the centre ``distance`` |d| [m]."""
+    from a to b, the ``force`` on b [N] (vectors) and the centre ``distance`` |d| [m]."""
     pairs = touching_pairs(sim)
     pid = sim.particles.host("pid")
     a, b = pid[pairs["row"]], pid[pairs["partner"]]
     branch = pairs["branch"]
     distance = np.linalg.norm(branch, axis=1)
     normal = branch / distance[:, None] if len(branch) else branch
-    force = pairs["force"]
-    # the components of the force applied, so the network's stresses sum to contact_stress
-    # (the law's reported normal force differs by up to about 1e-5 of it: the tangential
-    # spring, turned with the contact, keeps a small part along the current normal)
-    normal_force = np.sum(force * normal, axis=1)
-    tangential = force - normal_force[:, None] * normal
     local = np.column_stack([a, b]).astype(np.int64)
-    values = np.column_stack([normal, normal_force, tangential, distance])
+    values = np.column_stack([normal, pairs["force"], distance])
     if sim.comm.size > 1:
         local = np.concatenate(sim.comm.allgather(local))
         values = np.concatenate(sim.comm.allgather(values))
     order = np.lexsort((local[:, 1], local[:, 0]))
     local, values = local[order], np.ascontiguousarray(values[order])
     return {"pid_a": local[:, 0], "pid_b": local[:, 1], "normal": values[:, 0:3],
-            "normal_force": values[:, 3], "tangential_force": values[:, 4:7],
-            "distance": values[:, 7]}
+            "force": values[:, 3:6], "distance": values[:, 6]}
 
 
 def network(sim) -> dict:
@@ -171,8 +163,13 @@ def network(sim) -> dict:
     from warpdem.fabric import network_values
 
     c = gathered_contacts(sim)
-    return network_values(c["pid_a"], c["pid_b"], c["normal"], c["normal_force"],
-                          c["tangential_force"], sim.global_count())
+    normal, force = c["normal"], c["force"]
+    # the components of the force applied, so the network's stresses sum to contact_stress
+    # (the law's reported normal force differs by up to about 1e-5 of it: the tangential
+    # spring, turned with the contact, keeps a small part along the current normal)
+    normal_force = np.sum(force * normal, axis=1)
+    return network_values(c["pid_a"], c["pid_b"], normal, normal_force,
+                          force - normal_force[:, None] * normal, sim.global_count())
 
 
 def sphere_stresses(sim, contacts: dict) -> np.ndarray:
@@ -188,8 +185,7 @@ def sphere_stresses(sim, contacts: dict) -> np.ndarray:
     a, b = contacts["pid_a"], contacts["pid_b"]
     overlap = radius[a] + radius[b] - contacts["distance"]
     n = contacts["normal"]
-    force = contacts["normal_force"][:, None] * n + contacts["tangential_force"]
-    outer = force[:, :, None] * n[:, None, :]
+    outer = contacts["force"][:, :, None] * n[:, None, :]
     moment = np.zeros((spheres, 3, 3))
     np.add.at(moment, a, outer * (radius[a] - 0.5 * overlap)[:, None, None])
     np.add.at(moment, b, outer * (radius[b] - 0.5 * overlap)[:, None, None])
@@ -208,16 +204,15 @@ def non_affine_motion(sim, contacts: dict, reference_lengths) -> np.ndarray:
     at the reference, J = X Y^-1 (X = sum d (x) d_0, Y = sum d_0 (x) d_0) is the affine map that
     fits them best and D2_min = (1/N) sum |d - J d_0|^2 = (1/N)(sum |d|^2 - tr(X Y^-1 X^T)),
     over the mean radius squared [-]; NaN with fewer than four partners (J fits any three
-    exactly), or before the shear
-    (``reference_lengths`` None). d_0 is the same pair's branch from the stored positions at
+    exactly), or before the shear (``reference_lengths`` None). d_0 is the same pair's branch from the stored positions at
     the shear's start (``position_start``) and, across a periodic face, the image offset of
     the box then (``reference_lengths`` [m]), so an affine deformation of the cell gives 0.
     ``contacts``: ``gathered_contacts(sim)``; collective."""
+    pid = sim.owned("pid")
+    if reference_lengths is None:  # the same on every rank: no collective is skipped alone
+        return np.full(len(pid), np.nan)
     spheres = sim.global_count()
     state = sim.gather(["position", "position_start", "radius"])
-    pid = sim.owned("pid")
-    if reference_lengths is None:
-        return np.full(len(pid), np.nan)
     a, b = contacts["pid_a"], contacts["pid_b"]
     d = contacts["normal"] * contacts["distance"][:, None]
     x, x0 = state["position"], state["position_start"]

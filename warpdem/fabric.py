@@ -118,9 +118,8 @@ def rose(normals: np.ndarray, normal_force: np.ndarray) -> tuple[np.ndarray, np.
     share = np.cos(edges[:-1]) - np.cos(edges[1:])  # of the hemisphere's solid angle
     force = np.bincount(index, weights=normal_force, minlength=ROSE_BINS)
     mean = float(np.mean(normal_force))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        by_bin = np.where(count > 0, force / np.maximum(count, 1) / mean, np.nan) \
-            if mean > 0.0 else np.full(ROSE_BINS, np.nan)
+    by_bin = (np.where(count > 0, force / np.maximum(count, 1) / mean, np.nan) if mean > 0.0
+              else np.full(ROSE_BINS, np.nan))
     return count / len(normals) / share, by_bin
 
 
