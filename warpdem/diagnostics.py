@@ -204,9 +204,10 @@ def non_affine_motion(sim, contacts: dict, reference_lengths) -> np.ndarray:
     at the reference, J = X Y^-1 (X = sum d (x) d_0, Y = sum d_0 (x) d_0) is the affine map that
     fits them best and D2_min = (1/N) sum |d - J d_0|^2 = (1/N)(sum |d|^2 - tr(X Y^-1 X^T)),
     over the mean radius squared [-]; NaN with fewer than four partners (J fits any three
-    exactly), or before the shear (``reference_lengths`` None). d_0 is the same pair's branch from the stored positions at
-    the shear's start (``position_start``) and, across a periodic face, the image offset of
-    the box then (``reference_lengths`` [m]), so an affine deformation of the cell gives 0.
+    exactly), or before the shear (``reference_lengths`` None). d_0 is the same pair's branch
+    from the stored positions at the shear's start (``position_start``) and, across a periodic
+    face, the image offset of the box then (``reference_lengths`` [m]), so an affine
+    deformation of the cell gives 0.
     ``contacts``: ``gathered_contacts(sim)``; collective."""
     pid = sim.owned("pid")
     if reference_lengths is None:  # the same on every rank: no collective is skipped alone
