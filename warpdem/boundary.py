@@ -12,9 +12,10 @@ differs (docs/design.md "The boundary"):
   (``build_positions``), its own motion after each step and the launches of it (``record``);
 - what outputs draw (``wrapped``, ``contact_segment``, ``frame_name``) and what a checkpoint
   keeps (``state``, ``restore``).
-Two implementations: ``WallBox`` (the paper's six frictionless walls) and ``PeriodicCell``
-(warpdem/cell.py has its kernels and formulas, docs/periodic.md). A sheared (triclinic) cell
-or mixed axes (walls on one axis, periodic on the others) would be one more.
+Three implementations: ``WallBox`` (the paper's six frictionless walls), ``PeriodicCell``
+(warpdem/cell.py has its kernels and formulas, docs/periodic.md) and ``ShearedCell`` (a
+periodic cell with tilts, for the tests that shear it). Mixed axes (walls on one axis,
+periodic on the others) would be one more.
 """
 
 import math
@@ -58,6 +59,11 @@ class Boundary:
     """The axes across which spheres interact through images (warpdem/parallel/domain.py)."""
     reduction_width = 0
     """int64 values of the boundary's part of a step's collective (``reduction_payload``)."""
+    sheared = False
+    """A sheared cell: its kernels (warpdem/contact/kernels.py ``kernels_for``), and the
+    decomposition in z slabs (warpdem/parallel/domain.py)."""
+    motion_rows = periodic_cell.MOTION_ROWS
+    """Rows of the Cell's motion array (warpdem/cell.py ``Cell.motion``)."""
 
     def __init__(self, servo: WallServo, device: str, force_resolution: float):
         self.servo = servo
@@ -67,7 +73,7 @@ class Boundary:
         self.wall_planes = wp.zeros(2, dtype=Vec3, device=device)
         """The wall planes the force kernels read: lower corner, upper corner [m]."""
         self._wall_planes_host = self.wall_planes.numpy()
-        self._motion = wp.zeros(3, dtype=Vec3, device=device)
+        self._motion = wp.zeros(self.motion_rows, dtype=Vec3, device=device)
         self._motion_host = self._motion.numpy()
         """The Cell's lengths, rate and lower corner (warpdem/cell.py)."""
         self._shear_wanted = wp.zeros(1, dtype=wp.int32, device=device)
@@ -171,6 +177,35 @@ class Boundary:
         """Where the rows lie for binning at a rebuild (a Warp array), or None: at their
         positions."""
         return None
+
+    def record_fields(self) -> dict:
+        """The boundary's own columns of a recorded row (a sheared cell's shear stresses and
+        tilts)."""
+        return {}
+
+    def shear_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(gamma_xy, gamma_xz, gamma_yz, tau_xy, tau_xz, tau_yz) of the last step as two
+        arrays [-], [Pa]: zero where nothing shears."""
+        return np.zeros(3), np.zeros(3)
+
+    def before_build(self) -> None:
+        """What the boundary changes at a rebuild, before the migration (a sheared cell's
+        flip)."""
+
+    def frame(self):
+        """The warpdem/cell.py ``CellFrame`` the decomposition reads positions in (a sheared
+        cell), or None: the box itself."""
+        return None
+
+    def decomposition_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The box [lower, upper] the ranks split (in the frame's reference coordinates when
+        there is one) [m]."""
+        return self.servo.lower, self.servo.upper
+
+    def grid_box(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Cartesian box of the neighbour grid around a subdomain and its halo [lower,
+        upper] of the decomposition box."""
+        return lower, upper
 
     # ---- views ----------------------------------------------------------------------------
 
@@ -503,5 +538,174 @@ class PeriodicCell(Boundary):
         self._set_sums(periodic_cell.restored_sums(cell["sums"]), cell["volume"])
 
 
-BOUNDARIES = {kind.name: kind for kind in (WallBox, PeriodicCell)}
+class ShearedCell(PeriodicCell):
+    """A periodic cell that shears: the cell matrix H with the tilts (xy, xz, yz) of the servo
+    beside its lengths, deformed by an upper-triangular velocity gradient (warpdem/cell.py
+    ``CellFrame``, docs/periodic.md "The sheared cell"). The stress is the full tensor at
+    every step; the servo's shear components read it as tau_ij = -sigma_ij (positive for a
+    positive shear strain, sigma compression positive) with the gain of the mean axis
+    stiffness (warpdem/walls/servo.py ``advance_shear``).
+
+    The servo's tilts are the physical ones, tilt = gamma L, whatever the strain. The cell the
+    kernels, images and decomposition use has the edges H M, M = [[1, m_xy, m_xz], [0, 1,
+    m_yz], [0, 0, 1]] with whole numbers m (``lattice``): the same lattice of images. A tilt of
+    H M past half the edge it leans along is flipped at the next rebuild, which changes m
+    (LAMMPS's flip)."""
+
+    name = "sheared"
+    sheared = True
+    motion_rows = periodic_cell.SHEARED_MOTION
+
+    def __init__(self, servo: WallServo, device: str, force_resolution: float):
+        super().__init__(servo, device, force_resolution)
+        self.shear_stress = True
+        self._remap = wp.zeros(4, dtype=Vec3, device=device)
+        self._remap_host = self._remap.numpy()
+        """The affine remap's old and new lower corner, diagonal of F and (F_xy, F_xz,
+        F_yz)."""
+        self.shear_rate = np.zeros(3)
+        """The off-diagonal velocity gradient (L_xy, L_xz, L_yz) of the last step [1/s]."""
+        self._total = np.eye(3)
+        """The product of the deformations F since the last build."""
+        self.lattice = np.zeros(3, dtype=np.int64)
+        """(m_xy, m_xz, m_yz): the whole edges the cell's tilts are shifted by from the
+        servo's (flips)."""
+        self.flips = 0
+        """Flips so far."""
+
+    def tilt(self) -> np.ndarray:
+        """The tilts (xy, xz, yz) of the cell H M the kernels use [m]: xy + m_xy L_x,
+        xz + m_yz xy + m_xz L_x, yz + m_yz L_y (the servo's own with m = 0)."""
+        lx, ly, _ = self.servo.lengths.tolist()
+        xy, xz, yz = self.servo.tilt.tolist()
+        m_xy, m_xz, m_yz = (float(m) for m in self.lattice)
+        if not (m_xy or m_xz or m_yz):
+            return np.array([xy, xz, yz])
+        return np.array([xy + m_xy * lx, xz + m_yz * xy + m_xz * lx, yz + m_yz * ly])
+
+    def kernel_sets(self, kernels_for, law, native: bool) -> dict:
+        return {"forces": kernels_for(law, True, native=native, sheared=True),
+                "forces_stiffness": kernels_for(law, True, cell_stiffness=True, native=native,
+                                                sheared=True)}
+
+    def kernel_constants(self) -> periodic_cell.Cell:
+        host = self._motion_host
+        host[3] = self.tilt()
+        host[4] = self.shear_rate
+        return super().kernel_constants()
+
+    def record(self, particles) -> dict:
+        p = particles
+        ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
+        read = wp.array(np.nonzero(ghosts < 0)[0].astype(np.int32) + p.owned_count,
+                        dtype=wp.int32, device=self.device)
+        remap = wp.launch(periodic_cell.remap_sheared, dim=p.owned_count + read.shape[0],
+                          inputs=[self._remap, p.owned_count, read, p.position, p.position_ref],
+                          device=self.device, record_cmd=True)
+        self._launches = {"remap": remap, "remap_rows": read}
+        return self._launches
+
+    def frame(self) -> periodic_cell.CellFrame:
+        return periodic_cell.CellFrame(self.servo.lower, self.servo.lengths, self.tilt())
+
+    def decomposition_box(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.frame().box()
+
+    def grid_box(self, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.frame().bounding_box(lower, upper)
+
+    def before_build(self) -> None:
+        """Flip: the whole numbers m that bring every tilt of H M within half its edge."""
+        target = periodic_cell.flipped_tilt(self.servo.lengths, self.tilt())
+        lx, ly, _ = self.servo.lengths.tolist()
+        xy, xz, _ = self.servo.tilt.tolist()
+        m_xy = round((target[0] - xy) / lx)
+        m_yz = round((target[2] - self.servo.tilt[2]) / ly)
+        m_xz = round((target[1] - xz - m_yz * xy) / lx)
+        lattice = np.array([m_xy, m_xz, m_yz], dtype=np.int64)
+        if not np.array_equal(lattice, self.lattice):
+            self.lattice = lattice
+            self.flips += 1
+
+    def row_fields(self, position: np.ndarray) -> dict:
+        return {"image": self.frame().images(position)}
+
+    def build_positions(self, particles):
+        """x + H k of every row."""
+        p = particles
+        positions = wp.empty(p.total_count, dtype=Vec3, device=self.device)
+        wp.launch(periodic_cell.sheared_image_positions, dim=p.total_count,
+                  inputs=[p.position, p.image, Vec3(*self.servo.lengths), Vec3(*self.tilt())],
+                  outputs=[positions], device=self.device)
+        self._total = np.eye(3)
+        return positions
+
+    def take_reduced(self, reduced: np.ndarray, dt: float, exceeds, pair_span: float) -> tuple:
+        n = periodic_cell.CELL_SUM_SIZE
+        moved = float(reduced[n:n + 1].view(np.float64)[0])
+        servo = self.servo
+        lower, lengths, tilt = servo.lower.copy(), servo.lengths, servo.tilt.copy()
+        sums = reduced[:n].copy()
+        if not self._takes_stiffness:
+            sums[6:10] = self._sums[6:10]
+        self._set_sums(sums, servo.box_volume())
+        servo.advance(self.face_force, self.face_stiffness, dt)
+        servo.advance_shear(self.shear_stresses(), float(np.mean(self.stiffness)), dt)
+        self._as_faces()
+        moved += self._deform_sheared(lower, lengths, tilt, dt) * pair_span
+        flip = bool(np.any(np.abs(self.tilt()) > 0.5 * servo.lengths[[0, 0, 1]]))
+        return not math.isfinite(moved), exceeds(moved) or flip
+
+    def _deform_sheared(self, old_lower: np.ndarray, old_lengths: np.ndarray,
+                        old_tilt: np.ndarray, dt: float) -> float:
+        """Remap the rows that are read by F = H' H^-1 from the old cell to the servo's new
+        one (``remap_sheared``); set the velocity gradient (F - I) / dt; return the Frobenius
+        norm of the deformation since the build minus I, which times a listed pair's span
+        bounds its distance change."""
+        lx, ly, lz = old_lengths.tolist()
+        xy, xz, yz = old_tilt.tolist()
+        nx, ny, nz = self.servo.lengths.tolist()
+        nxy, nxz, nyz = self.servo.tilt.tolist()
+        fxx, fyy, fzz = nx / lx, ny / ly, nz / lz
+        fxy = (nxy - fxx * xy) / ly
+        fyz = (nyz - fyy * yz) / lz
+        fxz = (nxz - fxx * xz - fxy * yz) / lz
+        host = self._remap_host
+        host[0] = old_lower
+        host[1] = self.servo.lower
+        host[2] = (fxx, fyy, fzz)
+        host[3] = (fxy, fxz, fyz)
+        write_back(self._remap, host)
+        self._launches["remap"].launch()
+        self.rate = np.array([(fxx - 1.0) / dt, (fyy - 1.0) / dt, (fzz - 1.0) / dt])
+        self.shear_rate = np.array([fxy / dt, fxz / dt, fyz / dt])
+        step = np.array([[fxx, fxy, fxz], [0.0, fyy, fyz], [0.0, 0.0, fzz]])
+        self._total = step @ self._total
+        return float(np.linalg.norm(self._total - np.eye(3)))
+
+    def record_fields(self) -> dict:
+        return {"shear_stress": self.shear_stresses(), "cell_tilt": self.servo.tilt.copy()}
+
+    def shear_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.servo.shear_strain, self.shear_stresses()
+
+    def shear_stresses(self) -> np.ndarray:
+        """tau_xy, tau_xz, tau_yz of the last step [Pa]: minus the off-diagonal components of
+        the compression-positive stress, so positive under a positive shear strain."""
+        stress = self.stress
+        return -np.array([stress[0, 1], stress[0, 2], stress[1, 2]])
+
+    def state(self) -> dict:
+        return super().state() | {"shear_rate": [float(v) for v in self.shear_rate],
+                                  "lattice": [int(m) for m in self.lattice],
+                                  "flips": self.flips}
+
+    def restore(self, wall_sums: np.ndarray, stiffness_resolution: float, cell: dict) -> None:
+        super().restore(wall_sums, stiffness_resolution, cell)
+        self.shear_rate = np.asarray(cell["shear_rate"], dtype=np.float64)
+        self.lattice = np.asarray(cell["lattice"], dtype=np.int64)
+        self.flips = int(cell["flips"])
+
+
+BOUNDARIES = {kind.name: kind for kind in (WallBox, PeriodicCell, ShearedCell)}
 """The boundaries by their ``sample.boundary`` name."""

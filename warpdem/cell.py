@@ -79,8 +79,9 @@ class Cell:
     generated for one boundary, warpdem/contact/kernels.py)."""
     motion: wp.array(dtype=Vec3)
     """[0] the cell lengths L [m], [1] the deformation rate D per axis [1/s] (positive: the
-    cell lengthens), [2] the lower corner c [m]: an array, so a step's values reach the
-    kernels without re-packing."""
+    cell lengthens), [2] the lower corner c [m]; a sheared cell (``SHEARED_MOTION`` rows) also
+    [3] its tilts (xy, xz, yz) [m] and [4] the off-diagonal velocity gradient (L_xy, L_xz,
+    L_yz) [1/s]: an array, so a step's values reach the kernels without re-packing."""
     stress_units: Real
     """Fixed-point units per N m of the stress sums (1 / their resolution)."""
     stiffness_units: Real
@@ -103,6 +104,11 @@ def cell_struct(periodic: bool, motion: wp.array, shear_wanted: wp.array,
     cell.stiffness_units = 1.0 / stiffness_resolution if stiffness_resolution > 0.0 else 0.0
     return cell
 
+
+MOTION_ROWS = 3
+"""Rows of ``Cell.motion`` of the walls and the orthogonal cell."""
+SHEARED_MOTION = 5
+"""Rows of ``Cell.motion`` of a sheared cell (its tilts and off-diagonal rates)."""
 
 IMAGE_BITS = wp.constant(10)
 """Bits of each axis' image difference in a packed code."""
@@ -130,6 +136,35 @@ def image_shift(code: int, length: Vec3) -> Vec3:
     return Vec3(Real((code & IMAGE_MASK) - IMAGE_BIAS) * length[0],
                 Real(((code >> IMAGE_BITS) & IMAGE_MASK) - IMAGE_BIAS) * length[1],
                 Real(((code >> (2 * IMAGE_BITS)) & IMAGE_MASK) - IMAGE_BIAS) * length[2])
+
+
+@wp.func
+def image_difference(code: int) -> wp.vec3i:
+    """k_b - k_a of a packed image code (``image_code``)."""
+    return wp.vec3i((code & IMAGE_MASK) - IMAGE_BIAS, ((code >> IMAGE_BITS) & IMAGE_MASK)
+                    - IMAGE_BIAS, ((code >> (2 * IMAGE_BITS)) & IMAGE_MASK) - IMAGE_BIAS)
+
+
+@wp.func
+def sheared_shift(code: int, length: Vec3, tilt: Vec3) -> Vec3:
+    """H (k_b - k_a) [m] of a packed image difference in a sheared cell, H the cell matrix
+    whose columns are the edges a = (L_x, 0, 0), b = (xy, L_y, 0), c = (xz, yz, L_z)
+    (``CellFrame``): the offset of b's image from b as seen from a. With zero tilts it is
+    ``image_shift`` to the bit."""
+    k = image_difference(code)
+    k0 = Real(k[0])
+    k1 = Real(k[1])
+    k2 = Real(k[2])
+    return Vec3(k0 * length[0] + k1 * tilt[0] + k2 * tilt[1], k1 * length[1] + k2 * tilt[2],
+                k2 * length[2])
+
+
+@wp.func
+def affine_shear(rate: Vec3, d: Vec3) -> Vec3:
+    """The off-diagonal part of the velocity gradient times a branch vector d [m/s]: (L_xy d_y
+    + L_xz d_z, L_yz d_z, 0), ``rate`` = (L_xy, L_xz, L_yz) [1/s] (an upper-triangular
+    gradient keeps the cell matrix upper triangular)."""
+    return Vec3(rate[0] * d[1] + rate[1] * d[2], rate[2] * d[2], Real(0.0))
 
 
 @wp.func
@@ -257,6 +292,117 @@ def image_positions(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec
     k = image[i]
     out[i] = position[i] + Vec3(Real(k[0]) * length[0], Real(k[1]) * length[1],
                                 Real(k[2]) * length[2])
+
+
+@wp.func
+def sheared_map(remap: wp.array(dtype=Vec3), x: Vec3) -> Vec3:
+    """new_lower + F (x - old_lower) (``remap_sheared``)."""
+    u = x - remap[0]
+    return remap[1] + wp.cw_mul(u, remap[2]) + affine_shear(remap[3], u)
+
+
+@wp.kernel(enable_backward=False)
+def remap_sheared(remap: wp.array(dtype=Vec3), owned_count: int,
+                  ghost_rows: wp.array(dtype=wp.int32), position: wp.array(dtype=Vec3),
+                  position_ref: wp.array(dtype=Vec3)):
+    """``remap_affine`` of a sheared cell: x <- new_lower + F (x - old_lower), F = H' H^-1
+    upper triangular, ``remap`` = [old_lower, new_lower, diagonal of F, (F_xy, F_xz, F_yz)];
+    with an F that is diagonal, ``remap_affine``'s bits."""
+    i = wp.tid()
+    if i < owned_count:
+        position[i] = sheared_map(remap, position[i])
+        position_ref[i] = sheared_map(remap, position_ref[i])
+    else:
+        row = ghost_rows[i - owned_count]
+        position[row] = sheared_map(remap, position[row])
+
+
+@wp.kernel(enable_backward=False)
+def sheared_image_positions(position: wp.array(dtype=Vec3), image: wp.array(dtype=wp.vec3i),
+                            length: Vec3, tilt: Vec3, out: wp.array(dtype=Vec3)):
+    """x + H k of every row in a sheared cell (``image_positions``)."""
+    i = wp.tid()
+    k = image[i]
+    out[i] = position[i] + sheared_shift(image_code(k), length, tilt)
+
+
+class CellFrame:
+    """The geometry of a sheared (triclinic) cell on the host: lower corner c, lengths L and
+    tilts (xy, xz, yz), so the cell matrix H has the columns a = (L_x, 0, 0), b = (xy, L_y, 0),
+    c = (xz, yz, L_z) (LAMMPS's restricted triclinic cell; docs/periodic.md "The sheared
+    cell").
+
+    A point's fractional coordinates are s = H^-1 (x - c); its image vector k = -floor(s)
+    brings it into the cell. The decomposition and the halo work in the frame's reference
+    coordinates y = c + h s (h the cell's heights, the distances between opposite faces):
+    there the cell is the orthogonal box [c, c + h], an image moves y by h k, and y_i - c_i is
+    the distance from the face s_i = 0 along its unit normal, so two spheres within a
+    distance W have |y_a - y_b| <= W on every axis (a halo W wide in y holds every partner)."""
+
+    def __init__(self, lower, lengths, tilt):
+        self.lower = np.asarray(lower, dtype=np.float64)
+        self.lengths = np.asarray(lengths, dtype=np.float64)
+        self.tilt = np.asarray(tilt, dtype=np.float64)
+        lx, ly, lz = self.lengths
+        xy, xz, yz = self.tilt
+        self.matrix = np.array([[lx, xy, xz], [0.0, ly, yz], [0.0, 0.0, lz]])
+        self.inverse = np.linalg.inv(self.matrix)
+        self.heights = 1.0 / np.linalg.norm(self.inverse, axis=1)
+        """Distance between each pair of opposite faces [m] (1 / |row i of H^-1|)."""
+
+    def fractional(self, position: np.ndarray) -> np.ndarray:
+        """s = H^-1 (x - c) of each position, shape (n, 3)."""
+        return (position - self.lower) @ self.inverse.T
+
+    def images(self, position: np.ndarray) -> np.ndarray:
+        """Image vectors k (int32) that bring ``position`` into the cell."""
+        return -np.floor(self.fractional(position)).astype(np.int32)
+
+    def reference(self, position: np.ndarray, image: np.ndarray | None = None) -> np.ndarray:
+        """Reference coordinates c + h (s + k) of positions (with their images ``image``)."""
+        s = self.fractional(position)
+        if image is not None:
+            s = s + image
+        return self.lower + s * self.heights
+
+    def wrapped_reference(self, position: np.ndarray) -> np.ndarray:
+        """Reference coordinates of positions brought into the cell (ownership)."""
+        s = self.fractional(position)
+        return self.lower + (s - np.floor(s)) * self.heights
+
+    def offset(self, image: np.ndarray) -> np.ndarray:
+        """H k [m] of image vectors."""
+        return np.asarray(image, dtype=np.float64) @ self.matrix.T
+
+    def wrapped(self, position: np.ndarray) -> np.ndarray:
+        """Positions brought into the cell, x + H k."""
+        return position + self.offset(self.images(position))
+
+    def box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The reference box [c, c + h] the decomposition splits."""
+        return self.lower.copy(), self.lower + self.heights
+
+    def bounding_box(self, lower, upper) -> tuple[np.ndarray, np.ndarray]:
+        """The Cartesian box around the points whose reference coordinates lie in [lower,
+        upper] (a subdomain and its halo; the neighbour grid)."""
+        corners = np.array([[(lower, upper)[(m >> axis) & 1][axis] for axis in range(3)]
+                            for m in range(8)])
+        s = (corners - self.lower) / self.heights
+        x = self.lower + s @ self.matrix.T
+        return x.min(axis=0), x.max(axis=0)
+
+
+def flipped_tilt(lengths, tilt) -> np.ndarray:
+    """Tilts brought into [-L/2, L/2] of the edge they lean along (xy by L_x, xz by L_x, yz by
+    L_y; yz first, whose change moves xz by xy): the same lattice of images (LAMMPS's flip;
+    docs/periodic.md "The sheared cell")."""
+    lx, ly, _ = (float(v) for v in lengths)
+    xy, xz, yz = (float(v) for v in tilt)
+    n = round(yz / ly)
+    yz, xz = yz - n * ly, xz - n * xy
+    xz -= round(xz / lx) * lx
+    xy -= round(xy / lx) * lx
+    return np.array([xy, xz, yz])
 
 
 def wrap_images(position: np.ndarray, lower, upper, periodic_axes) -> np.ndarray:

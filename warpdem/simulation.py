@@ -34,6 +34,7 @@ from warpdem.config import PAIR_SUM_MODES, MaterialConfig
 from warpdem.contact.kernels import kernels_for, record_force_launches
 from warpdem.contact.registry import LAWS
 from warpdem.device import use_native
+from warpdem.protocol import boundary_name
 from warpdem.integrate.kernels import record_integrate, scale_radii
 from warpdem.neighbor.pairs import NeighborList, host_reader
 from warpdem.parallel.domain import Domain
@@ -117,7 +118,8 @@ class Simulation:
         self.material = material
         self.skin = float(skin)
         self.damping = float(damping)
-        self.domain = Domain(comm, self.boundary.periodic, native=self.native)
+        self.domain = Domain(comm, self.boundary.periodic, native=self.native,
+                             slabs=self.boundary.sheared)
         self.particles = Particles(16, device)
         self.neighbor = NeighborList(comm, 16, slots, skin, device, self.law, native=self.native)
         self.neighbor.gather = self.pair_gather
@@ -155,7 +157,7 @@ class Simulation:
         return cls(comm, material, servo.lower, servo.upper, skin=run.skin_factor * radius_mean,
                    damping=run.damping, force_scale=force_scale, device=run.device,
                    servo=servo, pair_sum=run.pair_sum, resume=resume,
-                   boundary=config.sample.boundary, native=run.native)
+                   boundary=boundary_name(config), native=run.native)
 
     # ---- set-up ---------------------------------------------------------------------------
 
@@ -194,7 +196,8 @@ class Simulation:
         ones. ``fields``: further per-particle fields of all particles (a restart's mass,
         inertia, ...; default from the radius and density); ``history``: the padded contact
         history of all particles (as ``NeighborList.host_rows`` gives it)."""
-        mine = self.domain.owns(position, self.walls.lower, self.walls.upper)
+        self.domain.frame = self.boundary.frame()
+        mine = self.domain.owns(position, *self.boundary.decomposition_box())
         rows = np.nonzero(mine)[0]
         count = len(rows)
         p = self.particles
@@ -253,7 +256,9 @@ class Simulation:
         """Migrate, rebuild ghosts and the Verlet list (collective)."""
         tick = time.perf_counter()
         p = self.particles
-        lower, upper = self.walls.lower, self.walls.upper
+        self.boundary.before_build()
+        self.domain.frame = self.boundary.frame()
+        lower, upper = self.boundary.decomposition_box()
         r_owned = p.host("radius", slice(0, p.owned_count))
         self.r_max = max_all(self.comm, float(r_owned.max()) if len(r_owned) else 0.0)
         self.radius_growth = 0.0
@@ -264,7 +269,8 @@ class Simulation:
         self.neighbor.reserve(p.capacity, self.neighbor.slots)
         sub_lower, sub_upper = self.domain.bounds(lower, upper)
         positions = self.boundary.build_positions(p)
-        self.neighbor.build(p, sub_lower - halo, sub_upper + halo, self.r_max, positions)
+        self.neighbor.build(p, *self.boundary.grid_box(sub_lower - halo, sub_upper + halo),
+                            self.r_max, positions)
         wp.copy(p.position_ref, p.position, count=p.owned_count)
         self.needs_rebuild = False
         if not self._reduction.pending:

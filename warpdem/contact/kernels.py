@@ -48,8 +48,8 @@ from dataclasses import dataclass
 
 import warp as wp
 
-from warpdem.cell import (SAME_IMAGE, Cell, add_moment, add_row_stiffness, image_shift,
-                          pair_axis_stiffness)
+from warpdem.cell import (SAME_IMAGE, Cell, add_moment, add_row_stiffness, affine_shear,
+                          image_shift, pair_axis_stiffness, sheared_shift)
 from warpdem.contact.laws import wall_overlap
 from warpdem.contact.model import ContactLaw, PairResult
 from warpdem.simd import require_contiguous
@@ -92,11 +92,11 @@ class LawKernels:
     wall_branch_forces: wp.Kernel
 
 
-_BUILT: dict[tuple[str, bool, bool], LawKernels] = {}
+_BUILT: dict[tuple[str, bool, bool, bool], LawKernels] = {}
 
 
 def kernels_for(law: ContactLaw, periodic: bool, cell_stiffness: bool = False,
-                native: bool = False) -> LawKernels:
+                native: bool = False, sheared: bool = False) -> LawKernels:
     """The kernels of ``law`` for a periodic cell or for walls (built on first use; one Warp
     module each). The boundary is fixed when the kernels are generated (``wp.static``), so
     the walled kernels carry no image, affine or stress-sum code and the cell's no tests.
@@ -104,8 +104,12 @@ def kernels_for(law: ContactLaw, periodic: bool, cell_stiffness: bool = False,
     touching pairs (cell sums 6-9, the steps that take them, warpdem/cell.py); the others
     carry none of that code, which slowed their loop even where it did not run. Without
     ``native`` (warpdem/device.py use_native) the law's native walk and wall pass are left
-    out (``scatter_native``, ``scatter_walls_native`` None: the Warp kernels run)."""
-    key = (law.name, bool(periodic), bool(periodic and cell_stiffness))
+    out (``scatter_native``, ``scatter_walls_native`` None: the Warp kernels run).
+    ``sheared``: a sheared cell's kernels (warpdem/cell.py ``sheared_shift``, ``affine_shear``:
+    the image offsets H k and the off-diagonal affine velocity), the orthogonal cell's bits
+    at zero tilt."""
+    key = (law.name, bool(periodic), bool(periodic and cell_stiffness),
+           bool(periodic and sheared))
     if key not in _BUILT:
         _BUILT[key] = _build(law, *key[1:])
     if not native:
@@ -130,7 +134,7 @@ def wall_plane(w: int, wall_lo: Vec3, wall_hi: Vec3) -> Real:
 
 
 def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kernel)
-           stiffness_sums: bool) -> LawKernels:
+           stiffness_sums: bool, sheared: bool) -> LawKernels:
     Params = law.params_type
     History = law.history_type
     pair_law, forces_law, wall_law = law.pair, law.forces, law.wall
@@ -194,6 +198,14 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         return SAME_IMAGE
 
     @wp.func
+    def face_offset(code: int, cell: Cell) -> Vec3:
+        """The image offset of a pair through a face: (k_b - k_a) L, or H (k_b - k_a) in a
+        sheared cell (warpdem/cell.py)."""
+        if wp.static(sheared):
+            return sheared_shift(code, cell.motion[0], cell.motion[3])
+        return image_shift(code, cell.motion[0])
+
+    @wp.func
     def to_image(d: Vec3, code: int, cell: Cell) -> Vec3:
         """d = x_b - x_a plus the image offset (k_b - k_a) L of a pair through a face (code
         not SAME_IMAGE), d itself otherwise: no zero offset is added (that add would change
@@ -201,7 +213,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         docs/performance.md "The cell's sums")."""
         if wp.static(periodic):
             if code != SAME_IMAGE:
-                return d + image_shift(code, cell.motion[0])
+                return d + face_offset(code, cell)
         return d
 
     @wp.func
@@ -210,7 +222,7 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
         """A pair through a face (image code not SAME_IMAGE): its f_b (x) (k_b - k_a) L, the
         part of the contact stress the spheres' sums leave out (warpdem/cell.py)."""
         if code != SAME_IMAGE:
-            add_moment(cell, force_b, image_shift(code, cell.motion[0]), cell_sum)
+            add_moment(cell, force_b, face_offset(code, cell), cell_sum)
 
     @wp.func
     def branch(a: int, b: int, k: int, position: wp.array(dtype=Vec3),
@@ -225,10 +237,13 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
                  radius: wp.array(dtype=Real), params: Params, cell: Cell,
                  history: wp.array(dtype=History)) -> PairResult:
         """The law's pair of entry k of row a with branch vector d (b's velocity plus the
-        cell's affine part D d in a periodic cell)."""
+        cell's affine part D d in a periodic cell, and in a sheared one the off-diagonal part of
+        the velocity gradient times d)."""
         v_b = velocity[b]
         if wp.static(periodic):
             v_b = v_b + wp.cw_mul(cell.motion[1], d)
+        if wp.static(sheared):
+            v_b = v_b + affine_shear(cell.motion[4], d)
         return pair_law(a, b, k, d, v_a, v_b, angular_velocity, radius, params, history)
 
     @wp.func
@@ -304,8 +319,8 @@ def _build(law: ContactLaw, periodic: bool,  # noqa: C901 (one closure per kerne
             native_scatter(k0, wp.min(k0 + ENTRIES_PER_THREAD, entry_count), entry_row,
                            partner_row, entry_image, owned_count, position, velocity,
                            angular_velocity, radius, params, cell, history, force, torque,
-                           cell_sum, wp.static(int(stiffness_sums)), row_stiffness,
-                           row_touching)
+                           cell_sum, wp.static(int(stiffness_sums)), wp.static(int(sheared)),
+                           row_stiffness, row_touching)
 
     @wp.kernel(enable_backward=False, module="unique")
     def scatter_walls(position: wp.array(dtype=Vec3), radius: wp.array(dtype=Real),

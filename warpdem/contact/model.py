@@ -107,12 +107,13 @@ class ContactLaw:
     native_scatter: object = None
     """Optional: ``native_scatter(k0, k1, entry_row, partner_row, entry_image, owned_count,
     position, velocity, angular_velocity, radius, params, cell, history, force, torque,
-    cell_sum, take_stiffness, row_stiffness, row_touching)``, a Warp function giving the same
-    bits as the scatter kernel's walk over entries [k0, k1) with ``pair``, with walls and in a
-    periodic cell, where ``take_stiffness`` 1 also adds each owned row's stiffness terms and
-    touching pairs, in the row's order, to ``row_stiffness`` and ``row_touching``
-    (warpdem/contact/kernels.py ``add_stiffness_rows``); faster, used on the CPU unless
-    run.native = 'off' (warpdem/contact/spring_walk.py; None: the Warp walk)."""
+    cell_sum, take_stiffness, sheared, row_stiffness, row_touching)``, a Warp function giving
+    the same bits as the scatter kernel's walk over entries [k0, k1) with ``pair``, with walls
+    and in a periodic cell (``sheared`` 1: a sheared one), where ``take_stiffness`` 1 also
+    adds each owned row's stiffness terms and touching pairs, in the row's order, to
+    ``row_stiffness`` and ``row_touching`` (warpdem/contact/kernels.py
+    ``add_stiffness_rows``); faster, used on the CPU unless run.native = 'off'
+    (warpdem/contact/spring_walk.py; None: the Warp walk)."""
     native_walls: object = None
     """Optional: ``native_walls(a0, a1, position, radius, params, wall_lo, wall_hi,
     force_resolution, stiffness_resolution, force, wall_sum)``, a Warp function giving the

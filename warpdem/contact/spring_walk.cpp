@@ -1,7 +1,7 @@
 // The spring laws' walk over a thread's entries (warpdem/contact/spring_walk.py): the body of
 // a Warp native snippet, inlined once per boundary, step kind and law with its flags constant
-// (periodic, stiffness, hertz). Upper-case names are filled in from the Python declarations
-// at import (spring_walk.py LAYOUT), which checks them.
+// (periodic, stiffness, hertz, sheared). Upper-case names are filled in from the Python
+// declarations at import (spring_walk.py LAYOUT), which checks them.
     const v4 negative_zero = splat(-0.0);
     const v4 half = splat(0.5);
     struct Q { v4 c0, c1, c2, c3; };
@@ -38,9 +38,18 @@
     // the steps that take the cell's stiffness: each owned row's terms and touching pairs
     double* row_terms = (double*)row_stiffness.data;
     int* row_pairs = (int*)row_touching.data;
-    // cell.py image_shift: one axis of (k_b - k_a) L for a packed image difference
+    // cell.py image_shift: one axis of (k_b - k_a) L for a packed image difference; in a
+    // sheared cell cell.py sheared_shift, H (k_b - k_a) with the tilts (motion 9-11)
+    auto component = [&](int code, int axis) {
+        return (double)(((code >> (IMAGE_BITS * axis)) & IMAGE_MASK) - IMAGE_BIAS); };
     auto shift = [&](int code, int axis) {
-        return (double)(((code >> (IMAGE_BITS * axis)) & IMAGE_MASK) - IMAGE_BIAS) * motion[axis]; };
+        if (sheared) {
+            if (axis == 0)
+                return component(code, 0) * motion[0] + component(code, 1) * motion[9]
+                       + component(code, 2) * motion[10];
+            if (axis == 1) return component(code, 1) * motion[1] + component(code, 2) * motion[11];
+        }
+        return component(code, axis) * motion[axis]; };
     const double* X = (const double*)position.data;
     const double* V = (const double*)velocity.data;
     const double* W = (const double*)angular_velocity.data;
@@ -170,6 +179,9 @@
         if (periodic)  // kernels.py evaluate: b's velocity plus the cell's affine part D d
             v_b = vadd(v_b, V3{splat(motion[3]) * d.x, splat(motion[4]) * d.y,
                                splat(motion[5]) * d.z});
+        if (sheared)  // and cell.py affine_shear, the off-diagonal gradient (motion 12-14)
+            v_b = vadd(v_b, V3{splat(motion[12]) * d.y + splat(motion[13]) * d.z,
+                               splat(motion[14]) * d.z, zero});
         V3 w_a = gather(W, A), w_b = gather(W, B);
         V3 branch_a = vscale(n, ra - half * overlap);
         V3 branch_b = vscale(n, -(rb - half * overlap));

@@ -98,16 +98,20 @@ _SNIPPET = native_snippet(
     # the body inlined once per boundary, step kind and law, each with its flags constant
     # (so the walled walk holds none of the cell's code; the flags as runtime tests slowed
     # it: docs/performance.md "Native walk")
-    "auto walk = [&](const bool periodic, const bool stiffness, const bool hertz) "
-    "__attribute__((always_inline)) {" + _source("spring_walk.cpp") + "};\n"
-    "if (law == 0) {\n"
-    "    if (variant == 0) walk(false, false, false);\n"
-    "    else if (variant == 1) walk(true, false, false);\n"
-    "    else walk(true, true, false);\n"
+    "auto walk = [&](const bool periodic, const bool stiffness, const bool hertz, "
+    "const bool sheared) __attribute__((always_inline)) {" + _source("spring_walk.cpp") + "};\n"
+    "if (law != 0) {\n"
+    "    if (variant == 0) walk(false, false, true, false);\n"
+    "    else if (variant == 1) walk(true, false, true, false);\n"
+    "    else if (variant == 2) walk(true, true, true, false);\n"
+    "    else if (variant == 3) walk(true, false, true, true);\n"
+    "    else walk(true, true, true, true);\n"
     "} else {\n"
-    "    if (variant == 0) walk(false, false, true);\n"
-    "    else if (variant == 1) walk(true, false, true);\n"
-    "    else walk(true, true, true);\n"
+    "    if (variant == 0) walk(false, false, false, false);\n"
+    "    else if (variant == 1) walk(true, false, false, false);\n"
+    "    else if (variant == 2) walk(true, true, false, false);\n"
+    "    else if (variant == 3) walk(true, false, false, true);\n"
+    "    else walk(true, true, false, true);\n"
     "}\n")
 
 
@@ -130,7 +134,8 @@ def walk_entries(k0: int, k1: int, entry_row: wp.array(dtype=wp.int32),
     entry's image offset, the cell's affine velocity and the face moments of the owned rows'
     pairs in the stress sums; 2, a step that takes the cell's stiffness: each owned row's
     terms and touching pairs added to ``row_stiffness`` and ``row_touching`` (see the module
-    notes). Arrays contiguous."""
+    notes); 3 and 4: 1 and 2 in a sheared cell (its tilted image offsets and off-diagonal
+    affine velocity, warpdem/cell.py). Arrays contiguous."""
     ...
 
 
@@ -147,7 +152,7 @@ def scatter_entries(params_type, law: str, constants):
                 radius: wp.array(dtype=Real), params: params_type, cell: Cell,
                 history: wp.array(dtype=SpringHistory), force: wp.array(dtype=Vec3),
                 torque: wp.array(dtype=Vec3), cell_sum: wp.array(dtype=wp.int64),
-                take_stiffness: int, row_stiffness: wp.array(dtype=Vec3),
+                take_stiffness: int, sheared: int, row_stiffness: wp.array(dtype=Vec3),
                 row_touching: wp.array(dtype=wp.int32)):
         s = params.springs
         variant = int(0)
@@ -155,6 +160,8 @@ def scatter_entries(params_type, law: str, constants):
             variant = 2
         elif cell.periodic == 1:
             variant = 1
+        if sheared == 1:
+            variant = variant + 2
         c = wp.static(constants)(params)
         walk_entries(k0, k1, entry_row, partner_row, entry_image, owned_count, position,
                      velocity, angular_velocity, radius, history, force, torque,

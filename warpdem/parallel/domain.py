@@ -131,14 +131,27 @@ class Domain:
         periodic: a periodic cell (all three axes periodic); False: walls.
     """
 
-    def __init__(self, comm: MPI.Comm, periodic: bool = False, native: bool = False):
+    def __init__(self, comm: MPI.Comm, periodic: bool = False, native: bool = False,
+                 slabs: bool = False):
         self.comm = comm
         self.native = native
         """Whether the halo copies run as native code (warpdem/device.py use_native)."""
-        self.dims = grid_dims(comm.size)
+        self.dims = [1, 1, comm.size] if slabs else grid_dims(comm.size)
+        """Subdomains per axis; ``slabs``: z only (a sheared cell, whose flips change the x
+        and y faces but never z's, so a rebuild that flips migrates along z as always:
+        docs/periodic.md "The sheared cell")."""
+        self.exchange_order = sorted(range(3), key=lambda axis: self.dims[axis] == 1)
+        """The axes in the order ghosts are made and refreshed: the split ones first, so the
+        images a rank makes of its own rows (across an axis it does not share) are made of
+        its ghosts too and never travel to another rank (they are not refreshed there:
+        warpdem/cell.py ``resolve_images``)."""
         self.periodic_axes = (0, 1, 2) if periodic else ()
         self._length = np.ones(3)
         """Cell lengths of the last migration [m] (image positions)."""
+        self.frame = None
+        """A sheared cell's warpdem/cell.py ``CellFrame`` (set at each build): positions are
+        then decided in its reference coordinates, the box [lower, upper] handed in is its
+        reference box; None: the box itself (walls, the orthogonal cell)."""
         self.cart = comm.Create_cart(self.dims, periods=[periodic] * 3, reorder=False)
         self.coords = self.cart.Get_coords(comm.rank)
         self.neighbours = [self.cart.Shift(axis, 1) for axis in range(3)]  # (lower, upper)
@@ -286,8 +299,11 @@ class Domain:
         return self.dims[axis] > 1 or axis in self.periodic_axes
 
     def image_position(self, particles: Particles, rows: slice) -> np.ndarray:
-        """x + k L of rows (the position itself with walls)."""
+        """x + k L of rows (the position itself with walls; in a sheared cell the reference
+        coordinates of x + H k)."""
         x = particles.host("position", rows)
+        if self.frame is not None:
+            return self.frame.reference(x, particles.host("image", rows))
         if not self.periodic_axes:
             return x
         return x + particles.host("image", rows) * self._length
@@ -296,7 +312,9 @@ class Domain:
         """Cartesian coordinates of the owner of each (unwrapped) position, shape (n, 3)."""
         lower = np.asarray(lower)
         length = np.asarray(upper) - lower
-        if self.periodic_axes:
+        if self.frame is not None:
+            position = self.frame.wrapped_reference(position)
+        elif self.periodic_axes:
             position = wrapped(position, lower, upper, self.periodic_axes)
         c = np.floor((position - lower) / length * np.asarray(self.dims)).astype(np.int64)
         return np.clip(c, 0, np.asarray(self.dims) - 1)
@@ -400,9 +418,9 @@ class Domain:
                 start += len(packet["pid"])
             particles.owned_count = count
         if self.periodic_axes:
-            owned = slice(0, particles.owned_count)
-            particles.set_rows("image", wrap_images(particles.host("position", owned), lower,
-                                                    upper, self.periodic_axes))
+            position = particles.host("position", slice(0, particles.owned_count))
+            particles.set_rows("image", self.frame.images(position) if self.frame is not None
+                               else wrap_images(position, lower, upper, self.periodic_axes))
 
     def _sendrecv_count(self, count: int, dest: int, source: int) -> int:
         """Send ``count`` to ``dest`` and receive the count ``source`` sends (0 from none)."""
@@ -444,7 +462,7 @@ class Domain:
         me = self.cart.Get_rank()
         sub_lower, sub_upper = self.bounds(lower, upper)
         last = np.asarray(self.dims) - 1
-        for axis in range(3):
+        for axis in self.exchange_order:
             if not self.exchanges(axis):
                 continue
             lower_rank, upper_rank = self.neighbours[axis]
@@ -512,7 +530,7 @@ class Domain:
         stages: list[HaloStage] = []
         shared = self._shares_memory(device)
         # the links per axis: (destination, rows sent, source, rows received)
-        axes = sorted({entry[0] for entry in self.send_lists})
+        axes = list(dict.fromkeys(entry[0] for entry in self.send_lists))  # the build's order
         linked = {axis: [] for axis in axes}
         for entry_axis, dest, rows, source, recv_rows in self.send_lists:
             if dest == me and source == me:

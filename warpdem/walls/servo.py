@@ -18,6 +18,17 @@ Coupled axes (warpdem/protocol.py), computed from this step's wall stresses s (e
 and then servo-controlled as STRESS axes; VOLUME axes scale their lengths by one factor after
 the other axes moved, so that the box volume stays the one ``set_coupled`` recorded.
 
+A sheared periodic cell also has three tilts (xy, xz, yz) [m] (warpdem/cell.py ``CellFrame``),
+each with the shear strain gamma = tilt / L of the edge it leans over (xy: L_y; xz, yz: L_z).
+``advance_shear`` moves them after ``advance`` has moved the lengths, per component:
+    FIXED        gamma held (the tilt follows its edge's length);
+    STRAIN_RATE  gamma += rate dt, the rate ramped from rest like an axis's;
+    STRESS       dgamma = (1 - stress_damping) (tau_goal - tau) / G + memory dgamma_prev,
+                 clamped to max_velocity dt / L, G the gain handed in (the mean axis stiffness
+                 of the cell: at least the shear stiffness of its normal springs, three times
+                 that of an isotropic fabric, so the correction undershoots rather than
+                 overshoots; docs/periodic.md "The sheared cell").
+
 Strain-rate walls start from rest; each step their rate approaches the target by
     rate += (target - rate) / ramp_steps
 (YADE TriaxialStressController's strainDamping = 1 - 1 / ramp_steps; 0 = the target at once),
@@ -51,6 +62,11 @@ class AxisControl(enum.IntEnum):
 
 
 SERVOED = (AxisControl.STRESS, AxisControl.MEAN_STRESS, AxisControl.B_VALUE)
+SHEAR_EDGE = (1, 2, 2)
+"""The axis of the edge each shear component's tilt leans over (xy: y, xz and yz: z)."""
+SHEAR_STATE = ("tilt", "shear_goal", "shear_target", "shear_current", "shear_ramp",
+               "shear_previous")
+"""The shear components' arrays a checkpoint keeps."""
 """Controls moved by the stress servo."""
 
 # the members ``advance`` compares with at every step, as module names (an enum member's
@@ -90,6 +106,22 @@ class WallServo:
         self.volume = 0.0
         """Box volume kept by VOLUME axes [m^3]."""
         self.previous = np.zeros(6)
+        self.tilt = np.zeros(3)
+        """The tilts (xy, xz, yz) of a sheared cell [m] (zero otherwise)."""
+        self.shear_control = [AxisControl.FIXED] * 3
+        """FIXED, STRAIN_RATE or STRESS per shear component (xy, xz, yz)."""
+        self.shear_goal = np.zeros(3)
+        """Goal shear stresses tau of STRESS components [Pa]."""
+        self.shear_target = np.zeros(3)
+        """Target shear strain rates of STRAIN_RATE components [1/s]."""
+        self.shear_current = np.zeros(3)
+        """Shear strain rates of the last step, on their way to the targets [1/s]."""
+        self.shear_ramp = np.zeros(3)
+        """Time constants of the shear rate ramps [steps]; 0 = no ramp."""
+        self.shear_previous = np.zeros(3)
+        """The STRESS components' last strain increments [-]."""
+        self.previous_lengths = self.lengths.tolist()
+        """The lengths before the last ``advance`` [m] (the shear strains it left)."""
 
     @property
     def lengths(self) -> np.ndarray:
@@ -154,6 +186,53 @@ class WallServo:
                 self.goal[axis] = self.goal[minor] + self.coupling[axis] * (
                     stress[major] - self.goal[minor])
 
+    @property
+    def shear_strain(self) -> np.ndarray:
+        """gamma_xy, gamma_xz, gamma_yz = tilt / L of the edge each leans over [-]."""
+        return self.tilt / self.lengths[list(SHEAR_EDGE)]
+
+    def set_shear(self, component: int, control: AxisControl, value: float = 0.0,
+                  ramp_steps: float = 0.0) -> None:
+        """Control shear ``component`` (0 xy, 1 xz, 2 yz): FIXED, STRAIN_RATE at ``value``
+        [1/s] ramped from rest over ``ramp_steps`` (an already moving one turns smoothly), or
+        STRESS to the goal tau = ``value`` [Pa]."""
+        moving = self.shear_control[component] == AxisControl.STRAIN_RATE
+        self.shear_control[component] = control
+        self.shear_previous[component] = 0.0
+        if control == AxisControl.STRAIN_RATE:
+            self.shear_target[component] = value
+            self.shear_ramp[component] = ramp_steps
+            if ramp_steps == 0:
+                self.shear_current[component] = value
+            elif not moving:
+                self.shear_current[component] = 0.0
+        elif control == AxisControl.STRESS:
+            self.shear_goal[component] = value
+        if control != AxisControl.STRAIN_RATE:
+            self.shear_current[component] = 0.0
+
+    def advance_shear(self, shear_stress: np.ndarray, stiffness: float, dt: float) -> None:
+        """Move the tilts by one step (after ``advance``: they follow the new lengths) from
+        this step's shear stresses tau [Pa] and the servo gain ``stiffness`` [Pa]."""
+        gamma = self.tilt / np.asarray(self.previous_lengths)[list(SHEAR_EDGE)]
+        for c, mode in enumerate(self.shear_control):
+            if mode == _STRAIN_RATE:
+                rate = float(self.shear_current[c])
+                ramp = float(self.shear_ramp[c])
+                if ramp > 0:
+                    rate += (float(self.shear_target[c]) - rate) / ramp
+                    self.shear_current[c] = rate
+                gamma[c] += rate * dt
+            elif mode == AxisControl.STRESS:
+                limit = self.max_velocity * dt / float(self.lengths[SHEAR_EDGE[c]])
+                error = float(self.shear_goal[c]) - float(shear_stress[c])
+                delta = error / stiffness if stiffness > 0.0 else float(np.sign(error)) * limit
+                delta = min(max(delta, -limit), limit)
+                step = (1.0 - self.stress_damping) * delta + self.memory * self.shear_previous[c]
+                self.shear_previous[c] = step
+                gamma[c] += step
+        self.tilt[:] = gamma * self.lengths[list(SHEAR_EDGE)]
+
     def fix(self, axes=(0, 1, 2)) -> None:
         """Stop the walls of ``axes``."""
         for axis in axes:
@@ -171,6 +250,7 @@ class WallServo:
         used.)"""
         lower, upper = self.lower.tolist(), self.upper.tolist()
         lx, ly, lz = lengths = [upper[0] - lower[0], upper[1] - lower[1], upper[2] - lower[2]]
+        self.previous_lengths = lengths
         areas = face_areas(lx, ly, lz)
         force = wall_force.tolist()
         stiffness = wall_stiffness.tolist()
@@ -230,6 +310,10 @@ class WallServo:
             getattr(servo, name)[:] = state[name]
         servo.volume = float(state["volume"])
         servo.control = [AxisControl(int(v)) for v in state["control"]]
+        if "tilt" in state:  # a sheared cell's (older checkpoints have none: zero tilts)
+            for name in SHEAR_STATE:
+                getattr(servo, name)[:] = state[name]
+            servo.shear_control = [AxisControl(int(v)) for v in state["shear_control"]]
         return servo
 
     def state(self) -> dict:
@@ -239,4 +323,6 @@ class WallServo:
                 "strain_rate": self.strain_rate.copy(),
                 "current_rate": self.current_rate.copy(), "ramp_steps": self.ramp_steps.copy(),
                 "coupling": self.coupling.copy(), "volume": self.volume,
-                "control": np.array([int(c) for c in self.control])}
+                "control": np.array([int(c) for c in self.control]),
+                **{name: getattr(self, name).copy() for name in SHEAR_STATE},
+                "shear_control": np.array([int(c) for c in self.shear_control])}
