@@ -12,10 +12,12 @@ from warpdem.simulation import Simulation
 
 def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2,
           damping=0.0, comm=None, slots=16, velocities=None, angular_velocities=None,
-          lower=None, upper=None, pair_sum="auto", boundary="walls", **material) -> Simulation:
+          lower=None, upper=None, pair_sum="auto", boundary="walls", tilt=None,
+          **material) -> Simulation:
     """A Simulation of the given spheres in a box (far walls unless ``lower``/``upper``; a
-    periodic cell with ``boundary="periodic"``); frictionless springs without rolling
-    resistance unless ``material`` keys say otherwise."""
+    periodic cell with ``boundary="periodic"``, a sheared one with ``"sheared"`` and its
+    ``tilt`` (xy, xz, yz) [m]); frictionless springs without rolling resistance unless
+    ``material`` keys say otherwise."""
     radii = np.asarray(radii, dtype=np.float64)
     positions = np.asarray(positions, dtype=np.float64)
     lower = -np.full(3, box) if lower is None else np.asarray(lower, dtype=np.float64)
@@ -26,6 +28,8 @@ def scene(positions, radii, young=1.0e8, density=2600.0, box=1.0, skin_ratio=0.2
                      skin=skin_ratio * float(radii.mean()), damping=damping, slots=slots,
                      force_scale=young * float(radii.mean()) ** 2, pair_sum=pair_sum,
                      boundary=boundary)
+    if tilt is not None:
+        sim.walls.tilt[:] = tilt
     sim.load(np.arange(len(radii), dtype=np.int64), positions, radii,
              None if velocities is None else np.asarray(velocities, dtype=np.float64),
              None if angular_velocities is None else np.asarray(angular_velocities,

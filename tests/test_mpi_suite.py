@@ -251,3 +251,54 @@ def test_kill_in_a_periodic_cell_and_resume_on_three(tmp_path):
     from restart_helpers import TINY
 
     assert_kills_resume_exactly(tmp_path, TINY + PERIODIC, ((11, 3),))
+
+
+CYCLIC_SIMPLE_SHEAR = PERIODIC + [
+    "--set", "test.mode='cyclic_simple_shear'", "--set", "test.drainage='undrained'",
+    "--set", "test.cyclic_control='stress'", "--set", "test.cyclic_stress_ratio=0.2",
+    "--set", "test.cycles=2"]
+"""Constant-volume cyclic simple shear of the tiny cell at CSR 0.2 (docs/periodic.md)."""
+FLIPPING_SIMPLE_SHEAR = PERIODIC + [
+    "--set", "test.mode='simple_shear'", "--set", "test.shear_strain=0.6",
+    "--set", "test.strain_rate=1000.0", "--set", "test.allow_dynamic=true"]
+"""Drained simple shear of the tiny cell to gamma = 0.6: its tilt passes half the edge at
+gamma = 0.5 and the cell flips."""
+
+
+def test_a_sheared_cell_is_bit_identical_on_1_to_4_ranks(tmp_path):
+    """Cyclic simple shear (tilted images, the off-diagonal affine velocity, the shear stress
+    servo's reversals) gives identical results.h5 on 1, 2, 3 and 4 ranks (z slabs) and on 2
+    ranks with the gather form; a simple shear that flips its cell on 1 and 3 ranks."""
+    from restart_helpers import assert_same_results
+
+    runs = {}
+    for key, ranks, settings in ((1, 1, []), (2, 2, []), (3, 3, []), (4, 4, []),
+                                 ("gather", 2, ["--set", "run.pair_sum=gather"])):
+        out = tmp_path / f"c{key}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny",
+                        *CYCLIC_SIMPLE_SHEAR, *settings, "--output-dir", str(out))
+        assert result.returncode == 0, result.stderr[-3000:]
+        runs[key] = out
+    summary = json.loads((runs[1] / "summary.json").read_text())
+    assert summary["cycles_completed"] == 2 and summary["pore_pressure_ratio_max"] > 0.05
+    for key in (2, 3, 4, "gather"):
+        assert_same_results(runs[1], runs[key])
+    flips = []
+    for ranks in (1, 3):
+        out = tmp_path / f"flip{ranks}"
+        result = launch(ranks, "-m", "warpdem", "triax", "--preset", "tiny",
+                        *FLIPPING_SIMPLE_SHEAR, "--output-dir", str(out))
+        assert result.returncode == 0, result.stderr[-3000:]
+        flips.append(out)
+    series, _, _ = read_results(flips[0] / "results.h5")
+    assert series["shear_strain"][:, 1].max() >= 0.6
+    assert_same_results(flips[0], flips[1])
+
+
+def test_kill_in_a_flipping_simple_shear_and_resume_on_three(tmp_path):
+    """SIGKILL a 2-rank simple shear that flips its cell, resume on 3 ranks: the tilts, the
+    flips' whole edges and the shear controls come back with the checkpoint; results equal
+    a clean run."""
+    from restart_helpers import TINY
+
+    assert_kills_resume_exactly(tmp_path, TINY + FLIPPING_SIMPLE_SHEAR, ((13, 3),))

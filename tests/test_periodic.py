@@ -201,23 +201,28 @@ def test_the_cell_stress_sums_equal_the_pair_by_pair_contact_stress():
     assert np.allclose(sim.boundary.stress, total, rtol=0.0, atol=1e-9 * scale)
 
 
+@pytest.mark.parametrize("sheared", [False, True])
 @pytest.mark.parametrize("law", [{}, {"contact_law": "hertz_mindlin", "shear_modulus": 4.0e7,
                                       "poisson_ratio": 0.25}])
-def test_native_walk_in_a_cell_gives_the_warp_walk_bits(law):
+def test_native_walk_in_a_cell_gives_the_warp_walk_bits(law, sheared):
     """Each spring law's native walk (warpdem/contact/spring_walk.py) and the Warp scatter
     kernel, each stepping the same jittered lattice packed through every face, some spheres
     stored a cell length away, while the cell shortens at a set rate (the affine velocity
     D d) and sums its off-diagonal stress: positions, velocities, spins, every pair's history
     and the cell's fixed-point sums (the face moments f_b (x) (k_b - k_a) L among them) bit
     for bit at every 10th step; on the steps that take the stiffness sums (a row's terms summed
-    before rounding) the native walk and its row pass against the rows' Warp kernel."""
+    before rounding) the native walk and its row pass against the rows' Warp kernel. Also in
+    a sheared cell, tilted on all three components and shearing in xz and yz (the tilted
+    offsets H k and the off-diagonal affine velocity)."""
     positions, radii = jittered_lattice(5)
     rng = np.random.default_rng(50)
     moved = rng.random(len(positions)) < 0.2
     positions[moved] += L * rng.choice([-1.0, 1.0], size=(moved.sum(), 3))
     velocities = rng.uniform(-0.05, 0.05, positions.shape)
     spins = rng.uniform(-50.0, 50.0, positions.shape)
-    sims = [scene(positions, radii, **CELL, velocities=velocities, angular_velocities=spins,
+    cell = CELL | ({"boundary": "sheared", "tilt": [0.1 * L, 0.2 * L, -0.1 * L]}
+                   if sheared else {})
+    sims = [scene(positions, radii, **cell, velocities=velocities, angular_velocities=spins,
                   friction_angle_deg=30.0, stiffness_ratio=0.5, rolling_stiffness=0.3,
                   rolling_plastic_coefficient=0.05, twisting_stiffness=0.2, **law)
             for _ in range(2)]
@@ -226,6 +231,9 @@ def test_native_walk_in_a_cell_gives_the_warp_walk_bits(law):
     for sim in sims:
         sim.boundary.shear_stress = True
         sim.walls.set_strain_rate(2, 20.0)  # compression positive: the cell shortens
+        if sheared:
+            sim.walls.set_shear(1, AxisControl.STRAIN_RATE, 30.0)
+            sim.walls.set_shear(2, AxisControl.STRAIN_RATE, -20.0)
     face_pairs = 0
     for block in range(20):
         for sim in sims:

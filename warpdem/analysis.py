@@ -69,6 +69,10 @@ def shear_curves(series: dict) -> dict:
     stage = np.asarray(series["stage"])[rows] if "stage" in series else np.zeros(len(sxx), int)
     network = {name: np.asarray(series[name], dtype=float)[rows] for name in NETWORK_SERIES
                if name in series}
+    if "cell_tilt" in series:  # a sheared cell: the xz component of simple shear
+        tilt = np.asarray(series["cell_tilt"], dtype=float)[rows]
+        network |= {"shear_strain": tilt[:, 1] / length[:, 2],
+                    "shear_stress": np.asarray(series["shear_stress"], dtype=float)[rows, 1]}
     return network | {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
             "axial_stress": szz, "lateral_stress": lateral, "deviator_stress": szz - lateral,
             "stress_xx": sxx, "stress_yy": syy, "mean_stress": (sxx + syy + szz) / 3.0,
@@ -113,6 +117,9 @@ def analyze(series: dict, test, elastic_strain: float = ELASTIC_STRAIN,
         values |= {k: initial[k] for k in keys}
     if test.mode == "oedometer":
         values = dict.fromkeys(TRIAXIAL_KEYS, math.nan) | oedometer_values(c)
+    if test.mode in SIMPLE_SHEAR_MODES:
+        values = dict.fromkeys(TRIAXIAL_KEYS, math.nan) | simple_shear_values(c, test)
+        return values | dict.fromkeys(CRITICAL_KEYS) | network_summary(series, c, math.nan)
     if test.drainage == "undrained":
         values |= undrained_values(c, test.confining_pressure)
     if test.mode == "cyclic":
@@ -257,39 +264,112 @@ def cyclic_values(c: dict, test) -> dict:
     Secant modulus E_sec = delta q / delta eps_a between the two reversals; damping ratio
     D = W_loop / (4 pi W_s), W_loop = |closed integral of q d eps_a| over the loop and
     W_s = (delta q / 2)(delta eps_a / 2) / 2 the energy stored at the peak."""
-    ea, q, ev = c["axial_strain"], c["deviator_stress"], c["volumetric_strain"]
     undrained = test.drainage == "undrained"
     ru = pore_pressure(c, test.confining_pressure) / test.confining_pressure
-    ends = stage_ends(c["stage"])
-    cycles, onset = [], None
-    for k in range(1, test.cycles + 1):
+    cycles = loop_values(c["axial_strain"], c["deviator_stress"], c["volumetric_strain"], ru,
+                         c["stage"], test.cycles, undrained, "secant_modulus")
+    onset = next((row["cycle"] for row in cycles
+                  if row["double_amplitude_strain"] >= LIQUEFACTION_DOUBLE_AMPLITUDE
+                  or (undrained and row["pore_pressure_ratio_max"]
+                      >= LIQUEFACTION_PORE_PRESSURE_RATIO)), None)
+    return {"cycles": cycles, "cycles_completed": sum(r["complete"] for r in cycles),
+            "liquefaction_cycle": onset}
+
+
+SIMPLE_SHEAR_MODES = ("simple_shear", "cyclic_simple_shear")
+"""Test modes analysed in gamma_xz and tau_xz (``simple_shear_values``)."""
+SIMPLE_SHEAR_DOUBLE_AMPLITUDE = 0.075
+"""Double-amplitude shear strain of liquefaction in cyclic simple shear [-] (7.5 %)."""
+
+
+def simple_shear_values(c: dict, test) -> dict:
+    """Values of a simple shear in xz (docs/results.md "Simple shear"), from gamma = xz / L_z,
+    tau = tau_xz and sigma_v = sigma_zz of the shear rows:
+    - shear_modulus G: least-squares slope of tau against gamma over 0 <= gamma <=
+      ELASTIC_STRAIN of the first loading;
+    - peak_stress_ratio max |tau| / sigma_v and its friction angle atan of it, the shear strain
+      there;
+    - dilatancy angle psi = atan(max(-d eps_v / d|gamma|)) over sliding windows of
+      WINDOW_STRAIN (drained; eps_v compression positive, so dilation is positive);
+    - pore_pressure_ratio r_u = 1 - sigma'_v / sigma'_v0 (undrained: its maximum and final);
+    - cyclic: per cycle the secant shear modulus, the damping ratio, the double-amplitude
+      shear strain and r_u (``loop_values``), and the first cycle where r_u >= 0.95 and where
+      the double amplitude reaches 7.5 %, each reported (null when not reached)."""
+    gamma, tau, sv = c["shear_strain"], c["shear_stress"], c["axial_stress"]
+    ev = c["volumetric_strain"]
+    undrained = test.drainage == "undrained"
+    ru = 1.0 - sv / sv[0]
+    first = c["stage"] == 0
+    elastic = first & (np.abs(gamma) <= ELASTIC_STRAIN)
+    ratio = np.abs(tau) / np.where(sv > 0, sv, np.nan)
+    k = int(np.nanargmax(ratio)) if np.isfinite(ratio).any() else 0
+    out = {"shear_modulus": _slope(gamma[elastic], tau[elastic]) if elastic.sum() >= 3
+           else math.nan,
+           "peak_stress_ratio": float(ratio[k]),
+           "peak_friction_angle_deg": math.degrees(math.atan(float(ratio[k]))),
+           "shear_strain_at_peak": float(gamma[k]),
+           "shear_stress_final": float(tau[-1]), "vertical_stress_final": float(sv[-1]),
+           "dilatancy_angle_deg": math.nan,
+           "pore_pressure_ratio_max": float(ru.max()) if undrained else math.nan,
+           "pore_pressure_ratio_final": float(ru[-1]) if undrained else math.nan}
+    if not undrained and test.mode == "simple_shear":
+        rate = sliding_slope(np.abs(gamma), -ev, WINDOW_STRAIN)
+        if np.isfinite(rate).any():
+            out["dilatancy_angle_deg"] = math.degrees(math.atan(float(np.nanmax(rate))))
+    if test.mode == "cyclic_simple_shear":
+        loops = loop_values(gamma, tau, ev, ru, c["stage"], test.cycles, undrained,
+                            "secant_shear_modulus")
+        out |= {"cycles": loops,
+                "cycles_completed": sum(row["complete"] for row in loops),
+                "liquefaction_cycle_pore_pressure": next(
+                    (row["cycle"] for row in loops if undrained and row["pore_pressure_ratio_max"]
+                     >= LIQUEFACTION_PORE_PRESSURE_RATIO), None),
+                "liquefaction_cycle_strain": next(
+                    (row["cycle"] for row in loops
+                     if row["double_amplitude_strain"] >= SIMPLE_SHEAR_DOUBLE_AMPLITUDE), None)}
+    return out
+
+
+def sliding_slope(x: np.ndarray, y: np.ndarray, width: float) -> np.ndarray:
+    """Least-squares slope dy/dx over the rows within ``width`` of x after each row (NaN
+    where fewer than 3 rows)."""
+    out = np.full(len(x), np.nan)
+    for i in range(len(x)):
+        window = (x >= x[i]) & (x <= x[i] + width)
+        if window.sum() >= 3:
+            out[i] = _slope(x[window], y[window])
+    return out
+
+
+def loop_values(strain: np.ndarray, stress: np.ndarray, ev: np.ndarray, ru: np.ndarray,
+                stage: np.ndarray, cycles: int, undrained: bool, modulus: str) -> list:
+    """Per-cycle rows of a cyclic loading of ``stress`` against ``strain`` (``cyclic_values``'
+    cycles, stages and formulas): cycle k runs from the end of stage 2k - 2 through stage
+    2k - 1 to the end of stage 2k; ``modulus`` names its secant modulus."""
+    ends = stage_ends(stage)
+    rows = []
+    for k in range(1, cycles + 1):
         if 2 * k - 2 not in ends:
             break
         first = ends[2 * k - 2]
         complete = max(ends) > 2 * k
-        last = ends[2 * k] if complete else len(ea) - 1
+        last = ends[2 * k] if complete else len(strain) - 1
         loop = slice(first, last + 1)
-        double_amplitude = float(np.ptp(ea[loop]))
-        ru_max = float(ru[loop].max())
-        row = {"cycle": k, "complete": complete, "double_amplitude_strain": double_amplitude,
-               "pore_pressure_ratio_max": ru_max if undrained else math.nan}
+        row = {"cycle": k, "complete": complete,
+               "double_amplitude_strain": float(np.ptp(strain[loop])),
+               "pore_pressure_ratio_max": float(ru[loop].max()) if undrained else math.nan}
         if complete:
             low = ends[2 * k - 1]
-            d_eps, d_q = float(ea[last] - ea[low]), float(q[last] - q[low])
-            w_loop = abs(float(np.sum(0.5 * (q[first + 1: last + 1] + q[first: last])
-                                      * np.diff(ea[loop]))))
-            stored = 0.5 * (0.5 * d_q) * (0.5 * d_eps)
-            row |= {"secant_modulus": d_q / d_eps if d_eps > 0 else math.nan,
+            d_eps, d_s = float(strain[last] - strain[low]), float(stress[last] - stress[low])
+            w_loop = abs(float(np.sum(0.5 * (stress[first + 1: last + 1] + stress[first: last])
+                                      * np.diff(strain[loop]))))
+            stored = 0.5 * (0.5 * d_s) * (0.5 * d_eps)
+            row |= {modulus: d_s / d_eps if d_eps > 0 else math.nan,
                     "damping_ratio": w_loop / (4.0 * math.pi * stored) if stored > 0 else math.nan,
                     "volumetric_strain": math.nan if undrained else float(ev[last]),
                     "pore_pressure_ratio": float(ru[last]) if undrained else math.nan}
-        cycles.append(row)
-        liquefied = double_amplitude >= LIQUEFACTION_DOUBLE_AMPLITUDE or (
-            undrained and ru_max >= LIQUEFACTION_PORE_PRESSURE_RATIO)
-        if onset is None and liquefied:
-            onset = k
-    return {"cycles": cycles, "cycles_completed": sum(r["complete"] for r in cycles),
-            "liquefaction_cycle": onset}
+        rows.append(row)
+    return rows
 
 
 def _log_slope(stress: np.ndarray, void_ratio: np.ndarray) -> float:

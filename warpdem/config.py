@@ -19,9 +19,9 @@ class ConfigError(ValueError):
 
 
 TEST_MODES = ("compression", "extension", "cyclic", "oedometer", "true_triaxial", "constant_p",
-              "stages")
+              "simple_shear", "cyclic_simple_shear", "stages")
 """Values of test.mode (warpdem/protocol.py builds each one's stages)."""
-UNDRAINED_MODES = ("compression", "extension", "cyclic")
+UNDRAINED_MODES = ("compression", "extension", "cyclic", "simple_shear", "cyclic_simple_shear")
 """Modes with a constant-volume (test.drainage = 'undrained') variant."""
 PAIR_SUM_MODES = ("auto", "scatter", "gather")
 """Values of run.pair_sum (see RunConfig.pair_sum)."""
@@ -46,6 +46,9 @@ import no law, protocol or Warp: those layers register their checks here)."""
 TEST_CHECKS: list = []
 """Checks of a [test] table that need the protocol layer (its stage lines), run on every
 TestConfig; filled by warpdem/protocol.py when the package is imported."""
+CONFIG_CHECKS: list = []
+"""Checks across tables that need the protocol layer (a shear on walls), run on every
+Config ``build_config`` makes; filled by warpdem/protocol.py."""
 
 
 @dataclass(frozen=True)
@@ -260,18 +263,21 @@ class TestConfig:
     mode: str = "compression"
     """Loading protocol of the shear (warpdem/protocol.py, docs/protocols.md): 'compression'
     (axial walls move in), 'extension' (out), 'cyclic', 'oedometer', 'true_triaxial',
-    'constant_p', or 'stages' (test.stages as written)."""
+    'constant_p', 'simple_shear', 'cyclic_simple_shear' (a periodic cell sheared in xz,
+    docs/periodic.md), or 'stages' (test.stages as written)."""
     drainage: str = "drained"
     """'drained' (lateral walls servo-held at sigma_r) or 'undrained' (constant volume: the
     lateral walls follow the axial one so the box volume stays that of the start of shearing);
-    for compression, extension and cyclic."""
+    for compression, extension and cyclic; in simple shear drained holds the vertical stress
+    at sigma_r, undrained the height (the lateral lengths held either way)."""
     confining_pressure: float = 100.0e3
     """Lateral (and consolidation) stress sigma_r [Pa]."""
     strain_rate: float = 7.3
     """True axial strain rate of the shear, in either direction [1/s]."""
     axial_strain: float = 0.20
     """Target |axial strain| (logarithmic) of compression, extension, true triaxial and
-    constant-p tests; in every mode the shear ends when |axial strain| reaches it [-]."""
+    constant-p tests; in every test that does not shear a cell the shear ends when |axial
+    strain| reaches it [-]."""
     max_steps: int = 100_000_000
     """Largest planned number of shear steps; a test planning more is refused before it
     starts (the paper's test plans about 1.1e6) [-]."""
@@ -280,10 +286,19 @@ class TestConfig:
     (a dynamic test; its E, nu and angles are not those of the quasi-static response)."""
     cyclic_control: str = "strain"
     """Cyclic tests: 'strain' (reversal at +-cyclic_amplitude axial strain) or 'stress' (at
-    +-cyclic_amplitude deviator stress), the axial wall at test.strain_rate either way."""
+    +-cyclic_amplitude deviator stress), the axial wall at test.strain_rate either way; cyclic
+    simple shear: 'strain' (at +-cyclic_amplitude shear strain) or 'stress' (at tau = +-CSR
+    sigma_r, CSR test.cyclic_stress_ratio), the shear at test.strain_rate."""
     cyclic_amplitude: float = 0.0
     """Cyclic tests: the single amplitude, axial strain [-] in (0, 0.05] or deviator stress
-    [Pa] in (0, sigma_r), by test.cyclic_control."""
+    [Pa] in (0, sigma_r), by test.cyclic_control; cyclic simple shear with 'strain': the shear
+    strain [-], at most half test.shear_strain."""
+    cyclic_stress_ratio: float = 0.0
+    """Cyclic simple shear with cyclic_control 'stress': CSR = tau / sigma'_v0 in (0, 1), the
+    reversals at tau = +-CSR test.confining_pressure [-]."""
+    shear_strain: float = 0.20
+    """Target |shear strain| gamma of simple shear; in every test that shears a cell the shear
+    ends when |gamma| of a component reaches it [-]."""
     cycles: int = 10
     """Cyclic tests: number of full cycles [-]."""
     axial_stress_max: float = 0.0
@@ -329,6 +344,20 @@ class TestConfig:
                         "test.cyclic_amplitude", self.cyclic_amplitude,
                         "a deviator stress in (0, test.confining_pressure) [Pa] (in the "
                         "extension half q cannot fall below -sigma_r)")
+        require(_finite(self.shear_strain) and 0 < self.shear_strain <= 2, "test.shear_strain",
+                self.shear_strain, "in (0, 2]")
+        require(_finite(self.cyclic_stress_ratio) and self.cyclic_stress_ratio >= 0,
+                "test.cyclic_stress_ratio", self.cyclic_stress_ratio, "in (0, 1)")
+        if self.mode == "cyclic_simple_shear":
+            if self.cyclic_control == "strain":
+                require(0 < self.cyclic_amplitude <= 0.5 * self.shear_strain,
+                        "test.cyclic_amplitude", self.cyclic_amplitude,
+                        "a shear strain in (0, test.shear_strain / 2] with test.mode = "
+                        "'cyclic_simple_shear'")
+            else:
+                require(0 < self.cyclic_stress_ratio < 1, "test.cyclic_stress_ratio",
+                        self.cyclic_stress_ratio, "in (0, 1) with test.mode = "
+                        "'cyclic_simple_shear' and test.cyclic_control = 'stress'")
         if self.mode == "oedometer":
             require(self.axial_stress_max > self.confining_pressure, "test.axial_stress_max",
                     self.axial_stress_max, "above test.confining_pressure with test.mode = "
@@ -532,6 +561,8 @@ def build_config(values: dict) -> Config:
     merged = _merge({}, values)
     kwargs = {name: TABLES[name](**_coerce(name, merged.get(name, {}))) for name in TABLES}
     config = Config(**kwargs)
+    for check in CONFIG_CHECKS:
+        check(config)
     if config.prepare.expand_target == "porosity":
         require(config.prepare.expand_porosity > config.sample.box_porosity - 0.3,
                 "prepare.expand_porosity", config.prepare.expand_porosity,

@@ -18,9 +18,21 @@ End conditions (``until``), read every check (warpdem/apps/triax.py):
 - ``axial_strain:E`` the axial true strain since the start of shearing, ln(L_z0 / L_z) [-];
 - ``axial_stress:S`` s_zz [Pa];  ``deviator_stress:Q`` q = s_zz - (s_xx + s_yy) / 2 [Pa];
 - ``steps:N``        N steps since the start of the stage.
+- ``shear_strain:G`` the shear strain gamma = tilt / L of the stage's shear component at a rate
+                     (a sheared cell, below) [-];  ``shear_stress:T`` its shear stress tau [Pa].
 A line ``repeat=KxN`` repeats the last K stages N more times (a user's cycles).
-The first three need z at a rate: the stage ends when the value is crossed in the direction
-of that rate (at or above it for a positive rate, at or below for a negative one).
+The axial conditions need z at a rate, the shear conditions exactly one shear component at a
+rate: the stage ends when the value is crossed in the direction of that rate (at or above it
+for a positive rate, at or below for a negative one).
+
+Shear components (a periodic cell only, which then shears: docs/periodic.md "The sheared
+cell"): ``xy=``, ``xz=``, ``yz=`` with
+- ``rate:R``    the shear strain gamma = tilt / L (xy over L_y, xz and yz over L_z) at R [1/s],
+                either sign, ramped like an axis (test.rate_ramp_steps);
+- ``stress:T``  the shear stress tau (positive where a positive gamma loads it) servo-held at T
+                [Pa], either sign;
+- ``fixed``     gamma held.
+A component no line names is fixed; once named, a later stage that leaves it out keeps it.
 
 The named test modes (test.mode) are built here from the test settings, so every mode runs
 through the same stage loop and restart logic.
@@ -28,15 +40,21 @@ through the same stage loop and restart logic.
 
 from dataclasses import dataclass
 
-from warpdem.config import TEST_CHECKS, ConfigError, TestConfig
+from warpdem.config import CONFIG_CHECKS, TEST_CHECKS, ConfigError, TestConfig
 
 AXES = ("x", "y", "z")
 AXIS_KINDS = ("stress", "rate", "fixed", "volume", "mean_stress", "b_value")
 """Axis controls; the last three couple an axis to the others."""
 VALUED = {"stress", "rate", "mean_stress", "b_value"}
-UNTIL_KINDS = ("axial_strain", "axial_stress", "deviator_stress", "steps")
-STRESS_CONDITIONS = {"axial_stress", "deviator_stress"}
+SHEARS = ("xy", "xz", "yz")
+SHEAR_KINDS = ("stress", "rate", "fixed")
+"""Shear component controls (a sheared cell)."""
+UNTIL_KINDS = ("axial_strain", "axial_stress", "deviator_stress", "shear_strain",
+               "shear_stress", "steps")
+STRESS_CONDITIONS = {"axial_stress", "deviator_stress", "shear_stress"}
 """Conditions checked more often than a record (a stress moves fast per unit strain)."""
+SHEAR_CONDITIONS = {"shear_strain", "shear_stress"}
+"""Conditions on the stage's shear component at a rate."""
 
 
 @dataclass(frozen=True)
@@ -59,15 +77,28 @@ class Stage:
     until: str
     value: float
     """Threshold of ``until`` (strain [-], stress [Pa] or steps)."""
+    shear: tuple[AxisRule, AxisRule, AxisRule] | None = None
+    """The controls of xy, xz, yz; None while no line has named one (no shear)."""
+
+    @property
+    def shear_component(self) -> int | None:
+        """The shear component (0 xy, 1 xz, 2 yz) at a rate, when exactly one is."""
+        rates = [c for c, rule in enumerate(self.shear or ()) if rule.kind == "rate"]
+        return rates[0] if len(rates) == 1 else None
 
     @property
     def direction(self) -> float:
-        """+1 when z shortens (the threshold is reached from below), -1 when it lengthens."""
-        z = self.axes[2]
-        return 1.0 if z.kind != "rate" or z.value > 0 else -1.0
+        """+1 when the threshold is reached from below (z shortens, or the shear component's
+        strain grows), -1 otherwise."""
+        rule = self.axes[2]
+        if self.until in SHEAR_CONDITIONS:
+            rule = self.shear[self.shear_component]
+        return 1.0 if rule.kind != "rate" or rule.value > 0 else -1.0
 
     def text(self) -> str:
         axes = " ".join(f"{a}={rule.text()}" for a, rule in zip(AXES, self.axes))
+        if self.shear is not None:
+            axes += "".join(f" {c}={rule.text()}" for c, rule in zip(SHEARS, self.shear))
         value = int(self.value) if self.until == "steps" else repr(self.value)
         return f"{axes} until={self.until}:{value}"
 
@@ -75,7 +106,11 @@ class Stage:
         """ConfigError when the controls cannot be run together."""
         kinds = [rule.kind for rule in self.axes]
         rates = [k for k in kinds if k == "rate"]
-        if self.until != "steps" and self.axes[2].kind != "rate":
+        if self.until in SHEAR_CONDITIONS:
+            if self.shear_component is None:
+                raise ConfigError(f"{where}: until={self.until} needs exactly one shear "
+                                  f"component at a rate (xy, xz or yz = rate:R)")
+        elif self.until != "steps" and self.axes[2].kind != "rate":
             raise ConfigError(f"{where}: until={self.until} needs z=rate:R (the condition is "
                               f"crossed in the direction of the axial rate)")
         if "volume" in kinds:
@@ -103,6 +138,21 @@ def _number(text: str, where: str) -> float:
     return value
 
 
+def parse_shear(text: str, where: str) -> AxisRule:
+    """A shear component's control from ``kind[:value]`` (see the module docstring)."""
+    kind, _, raw = text.partition(":")
+    if kind not in SHEAR_KINDS:
+        raise ConfigError(f"{where}: unknown shear control {kind!r}; choose from "
+                          f"{', '.join(SHEAR_KINDS)}")
+    if (kind != "fixed") != bool(raw):
+        need = "needs a value (kind:value)" if kind != "fixed" else "takes no value"
+        raise ConfigError(f"{where}: {kind} {need}")
+    value = _number(raw, where) if raw else 0.0
+    if kind == "rate" and value == 0:
+        raise ConfigError(f"{where}: rate must be non-zero [1/s] (use fixed for no motion)")
+    return AxisRule(kind, value)
+
+
 def parse_axis(text: str, where: str) -> AxisRule:
     """An axis control from ``kind[:value]`` (see the module docstring)."""
     kind, _, raw = text.partition(":")
@@ -125,12 +175,15 @@ def parse_axis(text: str, where: str) -> AxisRule:
 def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
     """A stage from its line; axes it leaves out keep ``previous``'s controls."""
     axes = dict(zip(AXES, previous.axes)) if previous is not None else {}
+    shear = None
+    if previous is not None and previous.shear is not None:
+        shear = dict(zip(SHEARS, previous.shear))
     until = None
     named: set[str] = set()
     for word in text.split():
         name, eq, raw = word.partition("=")
-        if not eq or name not in AXES + ("until",):
-            raise ConfigError(f"{where}: {word!r} must be x=, y=, z= or until=")
+        if not eq or name not in AXES + SHEARS + ("until",):
+            raise ConfigError(f"{where}: {word!r} must be x=, y=, z=, xy=, xz=, yz= or until=")
         if name in named:
             raise ConfigError(f"{where}: {name}= is given twice in one stage")
         named.add(name)
@@ -143,6 +196,9 @@ def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
             if kind == "steps" and (value < 1 or value != int(value)):
                 raise ConfigError(f"{where}: until=steps needs a whole number >= 1")
             until = (kind, value)
+        elif name in SHEARS:
+            shear = shear or {c: AxisRule("fixed") for c in SHEARS}
+            shear[name] = parse_shear(raw, where)
         else:
             axes[name] = parse_axis(raw, where)
     missing = [a for a in AXES if a not in axes]
@@ -151,7 +207,8 @@ def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
                           f"(missing {', '.join(missing)})")
     if until is None:
         raise ConfigError(f"{where}: needs until=KIND:VALUE")
-    stage = Stage(tuple(axes[a] for a in AXES), *until)
+    stage = Stage(tuple(axes[a] for a in AXES), *until,
+                  shear=None if shear is None else tuple(shear[c] for c in SHEARS))
     stage.check(where)
     return stage
 
@@ -207,6 +264,21 @@ def stage_lines(test: TestConfig) -> list[str]:
         up, down = f"z=rate:{rate!r} until={until}:{a!r}", f"z=rate:{-rate!r} until={until}:{-a!r}"
         return ([f"{lateral} {up}"] + [down, up] * test.cycles
                 + [f"z=rate:{-rate!r} until={until}:0.0"])
+    if mode in ("simple_shear", "cyclic_simple_shear"):
+        # the cell's lateral lengths held (the rigid rings of a DSS device); drained: the
+        # vertical stress held, undrained: the height too (constant volume)
+        z = "z=fixed" if test.drainage == "undrained" else f"z=stress:{sigma}"
+        held = f"x=fixed y=fixed {z}"
+        if mode == "simple_shear":
+            return [f"{held} xz=rate:{rate!r} until=shear_strain:{test.shear_strain!r}"]
+        if test.cyclic_control == "strain":
+            until, a = "shear_strain", test.cyclic_amplitude
+        else:
+            until, a = "shear_stress", test.cyclic_stress_ratio * test.confining_pressure
+        up = f"xz=rate:{rate!r} until={until}:{a!r}"
+        down = f"xz=rate:{-rate!r} until={until}:{-a!r}"
+        return ([f"{held} {up}"] + [down, up] * test.cycles
+                + [f"xz=rate:{-rate!r} until={until}:0.0"])
     if mode == "oedometer":
         return [f"x=fixed y=fixed z=rate:{rate!r} until=axial_stress:{test.axial_stress_max!r}",
                 f"z=rate:{-rate!r} until=axial_stress:{sigma}"]
@@ -228,23 +300,26 @@ def stages_for(test: TestConfig) -> list[Stage]:
 
 def check_ends(test: TestConfig, stages: list[Stage]) -> None:
     """ConfigError for a stage that would end at once or never, where its start is known
-    before the run: the first stage starts from the consolidated state (zero axial strain,
-    s_zz = test.confining_pressure, q = 0), a stage after one that ended on an axial strain
-    starts at that strain; an axial strain beyond test.axial_strain is never reached (the
-    shear ends there first)."""
+    before the run: the first stage starts from the consolidated state (zero axial and shear
+    strain, s_zz = test.confining_pressure, q = 0, tau = 0), a stage after one that ended on a
+    strain starts at that strain; an axial strain beyond test.axial_strain (a shear strain
+    beyond test.shear_strain) is never reached (the shear ends there first)."""
     start = {"axial_strain": 0.0, "axial_stress": test.confining_pressure,
-             "deviator_stress": 0.0}
+             "deviator_stress": 0.0, "shear_strain": 0.0, "shear_stress": 0.0}
+    limits = {"axial_strain": ("test.axial_strain", test.axial_strain),
+              "shear_strain": ("test.shear_strain", test.shear_strain)}
     for k, stage in enumerate(stages):
         where = f"stage {k + 1} ({stage.text()})"
-        if stage.until == "axial_strain" and abs(stage.value) > test.axial_strain:
-            raise ConfigError(f"{where}: never ends: the shear stops at test.axial_strain = "
-                              f"{test.axial_strain!r} first")
+        if stage.until in limits and abs(stage.value) > limits[stage.until][1]:
+            name, limit = limits[stage.until]
+            raise ConfigError(f"{where}: never ends: the shear stops at {name} = {limit!r} "
+                              f"first")
         if stage.until in start and (start[stage.until] - stage.value) * stage.direction >= 0:
+            driver = "the shear rate" if stage.until in SHEAR_CONDITIONS else "z's rate"
             raise ConfigError(f"{where}: ends at once: {stage.until} starts at "
                               f"{start[stage.until]!r}, already past {stage.value!r} in the "
-                              f"direction of z's rate")
-        known = stage.until == "axial_strain"
-        start = {"axial_strain": stage.value} if known else {}
+                              f"direction of {driver}")
+        start = {stage.until: stage.value} if stage.until in limits else {}
 
 
 def axial_rate(stage: Stage) -> float:
@@ -253,34 +328,58 @@ def axial_rate(stage: Stage) -> float:
     return abs(z.value) if z.kind == "rate" else 0.0
 
 
+def driving_rate(stage: Stage) -> float:
+    """|The strain rate| that brings a stage's end condition [1/s]: the shear component's for
+    a shear condition, z's otherwise (0 when it is not at a rate)."""
+    if stage.until in SHEAR_CONDITIONS:
+        return abs(stage.shear[stage.shear_component].value)
+    return axial_rate(stage)
+
+
 def shear_rate(test: TestConfig, stages: list[Stage]) -> float:
-    """The fastest strain rate of any axis in the stages [1/s] (test.strain_rate when no
-    axis is at a rate): the rate of the shear's inertial number."""
-    return max((abs(rule.value) for stage in stages for rule in stage.axes
+    """The fastest strain rate of any axis or shear component in the stages [1/s]
+    (test.strain_rate when none is at a rate): the rate of the shear's inertial number."""
+    return max((abs(rule.value) for stage in stages for rule in stage.axes + (stage.shear or ())
                 if rule.kind == "rate"), default=test.strain_rate)
 
 
+def shears(test: TestConfig) -> bool:
+    """Whether a test's stages control a shear component (it then runs in a sheared
+    cell)."""
+    return any(stage.shear is not None for stage in stages_for(test))
+
+
+def boundary_name(config) -> str:
+    """The warpdem/boundary.py ``BOUNDARIES`` name of a test's boundary: sample.boundary, or
+    'sheared' for a periodic cell whose test shears it."""
+    if config.sample.boundary == "periodic" and shears(config.test):
+        return "sheared"
+    return config.sample.boundary
+
+
 def stage_strains(test: TestConfig, stages: list[Stage]) -> list[float]:
-    """Each stage's axial strain path [-]: the distance from the strain threshold before it to
-    its own, test.axial_strain for a stage that ends on a stress or a step count (an upper
-    bound: the shear also ends there)."""
-    out, at = [], 0.0
+    """Each stage's strain path [-] in its end condition's strain (axial, or shear for a
+    shear condition): the distance from the threshold before it to its own,
+    test.axial_strain (test.shear_strain) for a stage that ends on a stress or a step count
+    (an upper bound: the shear also ends there)."""
+    out, at = [], {"axial_strain": 0.0, "shear_strain": 0.0}
     for stage in stages:
-        if stage.until == "axial_strain":
-            out.append(abs(stage.value - at))
-            at = stage.value
+        if stage.until in at:
+            out.append(abs(stage.value - at[stage.until]))
+            at[stage.until] = stage.value
         else:
-            out.append(test.axial_strain)
+            out.append(test.shear_strain if stage.until in SHEAR_CONDITIONS
+                       else test.axial_strain)
     return out
 
 
 def planned_steps(test: TestConfig, stages: list[Stage], dt: float) -> float:
     """An upper bound of the shear's steps with time step ``dt`` [s], the rate ramp aside:
-    per stage its step count, or its strain path (``stage_strains``) at z's rate
-    (every other end condition needs z at a rate, ``Stage.check``)."""
+    per stage its step count, or its strain path (``stage_strains``) at the rate that drives
+    its end (``driving_rate``; every other end condition needs that rate, ``Stage.check``)."""
     total = 0.0
     for stage, strain in zip(stages, stage_strains(test, stages), strict=True):
-        total += stage.value if stage.until == "steps" else strain / (axial_rate(stage) * dt)
+        total += stage.value if stage.until == "steps" else strain / (driving_rate(stage) * dt)
     return total
 
 
@@ -296,4 +395,12 @@ def peak_stress(test: TestConfig, stages: list[Stage]) -> float:
     return max(values)
 
 
+def check_boundary(config) -> None:
+    """ConfigError for a test that shears (a shear component in its stages) on walls."""
+    if config.sample.boundary != "periodic" and shears(config.test):
+        raise ConfigError(f"test.mode = {config.test.mode!r}: shear components (xy, xz, yz) "
+                          f"need sample.boundary = 'periodic' (walls cannot shear)")
+
+
 TEST_CHECKS.append(stages_for)  # every TestConfig's stage lines (warpdem/config.py)
+CONFIG_CHECKS.append(check_boundary)

@@ -6,6 +6,7 @@ from typing import ClassVar
 import numpy as np
 
 from warpdem.phases import SHEAR
+from warpdem.walls.servo import SHEAR_EDGE
 
 
 @dataclass
@@ -15,7 +16,7 @@ class Recorder:
     rows: dict = field(default_factory=dict)
 
     DERIVED: ClassVar[tuple] = ("axial_strain", "volumetric_strain", "strain_xx", "strain_yy",
-                                "strain_zz")
+                                "strain_zz", "shear_strain")
     """Series computed from the walls by ``series`` (not stored)."""
 
     def add(self, **values) -> None:
@@ -33,7 +34,8 @@ class Recorder:
 
     def series(self) -> dict:
         """Arrays of every series, plus the true strains from the wall positions (zero at the
-        start of shear, or at the first row before it)."""
+        start of shear, or at the first row before it) and, in a sheared cell, the shear
+        strains (n, 3: xy, xz, yz)."""
         out = {k: np.asarray(v) for k, v in self.rows.items()}
         if "wall_lower" in out and len(out["step"]):
             length = out["wall_upper"] - out["wall_lower"]
@@ -44,4 +46,7 @@ class Recorder:
             out["axial_strain"] = strain[:, 2]
             out["volumetric_strain"] = strain.sum(axis=1)
             out["strain_xx"], out["strain_yy"], out["strain_zz"] = strain.T
+            if "cell_tilt" in out:
+                # a sheared cell: gamma = tilt / L of the edge each tilt leans over
+                out["shear_strain"] = out["cell_tilt"] / length[:, list(SHEAR_EDGE)]
         return out

@@ -28,7 +28,7 @@ import numpy as np
 from mpi4py import MPI
 
 from warpdem import stop
-from warpdem.analysis import analyze, chang_model, dimensionless_numbers
+from warpdem.analysis import SIMPLE_SHEAR_MODES, analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
@@ -39,8 +39,8 @@ from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, re
                              sample_radii)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
-from warpdem.protocol import (STRESS_CONDITIONS, parse_stages, peak_stress, planned_steps,
-                               shear_rate, stages_for)
+from warpdem.protocol import (SHEAR_CONDITIONS, STRESS_CONDITIONS, parse_stages, peak_stress,
+                               planned_steps, shear_rate, stages_for)
 from warpdem.recorder import Recorder
 from warpdem.parallel.domain import DecompositionError
 from warpdem.simulation import Simulation, UnstableError
@@ -178,6 +178,8 @@ class Triaxial:
         self.phase = GENERATE
         self.stages = stages_for(config.test)
         """The shear's stages (warpdem/protocol.py)."""
+        self.shears = any(stage.shear is not None for stage in self.stages)
+        """Whether the stages shear the cell (test.shear_strain then ends the shear)."""
         self.sim: Simulation | None = None
         self.start_time = time.perf_counter()
         self.info: dict = {}
@@ -260,7 +262,8 @@ class Triaxial:
             coordination_number=d["coordination_number"], unbalanced_force=d["unbalanced_force"],
             kinetic_energy=d["kinetic_energy"], wall_lower=sim.walls.lower.copy(),
             wall_upper=sim.walls.upper.copy(), wall_force=sim.boundary.face_force.copy(),
-            wall_stiffness=sim.boundary.face_stiffness.copy(), **self._network_row(network))
+            wall_stiffness=sim.boundary.face_stiffness.copy(), **sim.boundary.record_fields(),
+            **self._network_row(network))
         self._check_sanity(d, volume)
         d["porosity"] = porosity
         return d
@@ -471,7 +474,7 @@ class Triaxial:
         on a stress a check 20 times per row (a stress moves fast per unit strain)."""
         c = self.config
         strain = c.output.strain_interval
-        if c.test.mode == "cyclic" and c.test.cyclic_control == "strain":
+        if c.test.mode in ("cyclic", "cyclic_simple_shear") and c.test.cyclic_control == "strain":
             strain = min(strain, c.test.cyclic_amplitude / 50.0)
         rate = shear_rate(c.test, self.stages)
         interval = max(1, min(c.output.record_interval, int(strain / (rate * self.sim.dt))))
@@ -487,7 +490,8 @@ class Triaxial:
         ramp = self.config.test.rate_ramp_steps
         coupled = {"volume": AxisControl.VOLUME, "mean_stress": AxisControl.MEAN_STRESS,
                    "b_value": AxisControl.B_VALUE}
-        for axis, rule in enumerate(self.stages[index].axes):
+        stage = self.stages[index]
+        for axis, rule in enumerate(stage.axes):
             if rule.kind == "stress":
                 walls.set_stress((axis,), rule.value)
             elif rule.kind == "rate":
@@ -496,6 +500,10 @@ class Triaxial:
                 walls.fix((axis,))
             else:
                 walls.set_coupled(axis, coupled[rule.kind], rule.value)
+        shear = {"stress": AxisControl.STRESS, "rate": AxisControl.STRAIN_RATE,
+                 "fixed": AxisControl.FIXED}
+        for component, rule in enumerate(stage.shear or ()):
+            walls.set_shear(component, shear[rule.kind], rule.value, ramp)
 
     def stage_ended(self, strain: float) -> bool:
         """Whether the current stage's end condition holds (``strain``: axial true strain
@@ -503,6 +511,10 @@ class Triaxial:
         stage = self.stages[self.loop["stage"]]
         if stage.until == "steps":
             return self.sim.step_count - self.loop["stage_start"] >= stage.value
+        if stage.until in SHEAR_CONDITIONS:
+            gamma, tau = self.sim.boundary.shear_state()
+            value = (gamma if stage.until == "shear_strain" else tau)[stage.shear_component]
+            return (value - stage.value) * stage.direction >= 0.0
         sxx, syy, szz = self.axis_stresses()
         values = {"axial_strain": strain, "axial_stress": szz,
                   "deviator_stress": szz - 0.5 * (sxx + syy)}  # as recorded
@@ -535,7 +547,9 @@ class Triaxial:
             sim.step(loop["check"])
             strain = math.log(loop["length0"] / float(sim.walls.lengths[2]))
             ended = self.stage_ended(strain)
-            at_limit = abs(strain) >= limit
+            gamma = float(np.max(np.abs(sim.boundary.shear_state()[0])))
+            # a test that shears the cell ends on its shear strain, the others on the axial
+            at_limit = gamma >= c.test.shear_strain if self.shears else abs(strain) >= limit
             due = (sim.step_count - loop["start"]) % loop["interval"] == 0
             if due or ended or at_limit:
                 loop["rows"] = loop.get("rows", 0) + 1
@@ -548,7 +562,7 @@ class Triaxial:
                 timed = sim.step_count - self._shear_from[0]
                 left = elapsed / max(timed, 1) * max(steps_total - done, 0)
                 self._progress("shear", f"stage {loop['stage'] + 1}/{len(self.stages)}  "
-                               f"eps_a {strain:.4f}  left {left:.0f} s")
+                               f"eps_a {strain:.4f}  gamma {gamma:.4f}  left {left:.0f} s")
             if ended:
                 loop["stage"] += 1
                 if loop["stage"] == len(self.stages):
@@ -557,8 +571,10 @@ class Triaxial:
                 self.begin_stage(loop["stage"])
             if at_limit:
                 if len(self.stages) > 1 or not ended:
-                    log.warning("shear: |axial strain| reached test.axial_strain = %g in stage "
-                                "%d of %d: the shear ends here", limit,
+                    reached = ("|shear strain| reached test.shear_strain = %g"
+                               % c.test.shear_strain if self.shears else
+                               "|axial strain| reached test.axial_strain = %g" % limit)
+                    log.warning("shear: %s in stage %d of %d: the shear ends here", reached,
                                 min(loop["stage"] + 1, len(self.stages)), len(self.stages))
                 break
             if due or ended:
@@ -578,7 +594,11 @@ class Triaxial:
         if self.phase not in (SHEAR, FINISHED) or "stage" not in self.loop:
             raise ConfigError("continue_shear: the test has not sheared yet (call shear first)")
         first = len(self.stages)
-        self.stages = self.stages + parse_stages(lines, self.stages[-1])
+        more = parse_stages(lines, self.stages[-1])
+        if any(stage.shear is not None for stage in more) and not self.sim.boundary.sheared:
+            raise ConfigError("continue_shear: shear components (xy, xz, yz) need a test that "
+                              "shears its periodic cell from its first stage")
+        self.stages = self.stages + more
         self.phase = SHEAR
         self.loop["stage"] = first
         self.loop["stage_start"] = self.sim.step_count
@@ -741,12 +761,25 @@ class Triaxial:
 
 def print_table(summary: dict, stream=sys.stdout) -> None:
     """Short end-of-run table."""
-    rows = [
-        ("Young's modulus E", summary["young_modulus"] / 1e6, "MPa"),
-        ("E50", summary["young_modulus_50"] / 1e6, "MPa"),
-        ("Poisson's ratio nu", summary["poisson_ratio"], ""),
-        ("peak friction angle phi_m", summary["peak_friction_angle_deg"], "deg"),
-        ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg"),
+    if summary["mode"] in SIMPLE_SHEAR_MODES:
+        ru = summary["pore_pressure_ratio_max"]
+        cycles = [("cycles to r_u >= 0.95", summary["liquefaction_cycle_pore_pressure"], ""),
+                  ("cycles to 7.5 % double amplitude", summary["liquefaction_cycle_strain"], "")
+                  ] if summary["mode"] == "cyclic_simple_shear" else []
+        loading = [("shear modulus G", summary["shear_modulus"] / 1e6, "MPa"),
+                   ("peak tau / sigma_v", summary["peak_stress_ratio"], ""),
+                   ("friction angle atan(tau/sigma_v)", summary["peak_friction_angle_deg"],
+                    "deg"),
+                   ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg"),
+                   ("r_u max", ru, "")] + [(n, float(v) if v is not None else math.nan, u)
+                                           for n, v, u in cycles]
+    else:
+        loading = [("Young's modulus E", summary["young_modulus"] / 1e6, "MPa"),
+                   ("E50", summary["young_modulus_50"] / 1e6, "MPa"),
+                   ("Poisson's ratio nu", summary["poisson_ratio"], ""),
+                   ("peak friction angle phi_m", summary["peak_friction_angle_deg"], "deg"),
+                   ("dilatancy angle psi", summary["dilatancy_angle_deg"], "deg")]
+    rows = loading + [
         ("initial porosity", summary["porosity_initial"], ""),
         ("interior porosity", summary["porosity_interior"], ""),
         ("Chang E / nu", (summary["chang_young_modulus"] or math.nan) / 1e6,
@@ -755,7 +788,8 @@ def print_table(summary: dict, stream=sys.stdout) -> None:
         ("particle-steps/s (shear)", summary["particle_steps_per_second"], ""),
         ("wall time", summary["wall_time_s"], "s"),
     ]
-    print(f"triaxial {summary['mode']} at {summary['confining_pressure'] / 1e3:g} kPa, "
+    test = "simple shear" if summary["mode"] in SIMPLE_SHEAR_MODES else "triaxial"
+    print(f"{test} {summary['mode']} at {summary['confining_pressure'] / 1e3:g} kPa, "
           f"{summary['particles']} particles, {summary['ranks']} ranks, {summary['steps']} steps",
           file=stream)
     for name, value, unit in rows:
