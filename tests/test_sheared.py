@@ -251,3 +251,34 @@ def test_bad_shear_settings_exit_2_with_one_line(tmp_path, assignments, fragment
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], result.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.integration  # a whole run: left out by run_tests.sh --fast
+def test_vtu_frames_of_a_sheared_cell_draw_the_tilted_cell_with_the_spheres_inside(tmp_path):
+    """A tiny simple shear to gamma = 0.2 writes cell frames whose corners are c + H s (a
+    parallelepiped: the top face shifted by xz in x), the sphere centres inside it (fractional
+    coordinates in [0, 1)) and every contact line no longer than two radii."""
+    import meshio
+
+    result = subprocess.run(
+        [sys.executable, "-m", "warpdem", "triax", "--preset", "tiny", "--set",
+         "sample.boundary='periodic'", "--set", "test.mode='simple_shear'", "--set",
+         "test.shear_strain=0.2", "--set", "output.vtk_interval=100000", "--output-dir",
+         str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    vtk = tmp_path / "vtk"
+    last = sorted(vtk.glob("contacts_*_0000.vtu"))[-1]
+    frame = last.name.split("_")[1]
+    corners = meshio.read(vtk / f"cell_{frame}.vtu").points
+    edges = np.array([corners[1] - corners[0], corners[2] - corners[0],
+                      corners[4] - corners[0]]).T
+    assert edges[1, 0] == 0.0 and edges[2, 0] == 0.0 and edges[2, 1] == 0.0
+    # xz / L_z = gamma: 0.2, passed by at most a check interval
+    assert edges[0, 2] / edges[2, 2] == pytest.approx(0.2, rel=1e-3)
+    particles = meshio.read(vtk / f"particles_{frame}_0000.vtu")
+    s = np.linalg.solve(edges, (particles.points - corners[0]).T).T
+    assert s.min() >= -1e-12 and s.max() < 1.0 + 1e-12
+    net = meshio.read(last)
+    ends = net.points[net.cells_dict["line"]]
+    length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    assert len(length) > 100 and length.max() < 2.0 * particles.point_data["radius"].max()

@@ -218,6 +218,19 @@ class Boundary:
         branch vectors ``branch`` [m]."""
         return x_a, x_b
 
+    def corners(self) -> np.ndarray:
+        """The 8 corners of the box or cell [m], shape (8, 3), corner i at (i & 1, i & 2,
+        i & 4) of the edges (VTU frames)."""
+        lo, hi = self.servo.lower, self.servo.upper
+        return np.array([[(lo, hi)[(i >> axis) & 1][axis] for axis in range(3)]
+                         for i in range(8)])
+
+    def image_vectors(self, offset: np.ndarray) -> np.ndarray:
+        """The image differences k_b - k_a [-] (floats of whole numbers, shape (n, 3)) of
+        pairs whose branch vectors exceed their stored positions' difference by ``offset``
+        [m], in the servo's own cell (the one a shear starts from): zero with walls."""
+        return np.rint(offset / self.servo.lengths)
+
     def outside(self, position: np.ndarray, margin: float) -> np.ndarray:
         """Which centres lie more than ``margin`` [m] outside the boundary (bool)."""
         return np.zeros(len(position), dtype=bool)
@@ -629,6 +642,23 @@ class ShearedCell(PeriodicCell):
 
     def row_fields(self, position: np.ndarray) -> dict:
         return {"image": self.frame().images(position)}
+
+    def wrapped(self, position: np.ndarray) -> np.ndarray:
+        return self.frame().wrapped(position)
+
+    def corners(self) -> np.ndarray:
+        """The cell H M's corners c + H M s, s in {0, 1}^3 (the spheres are drawn inside
+        it)."""
+        frame = self.frame()
+        s = np.array([[(i >> axis) & 1 for axis in range(3)] for i in range(8)], float)
+        return frame.lower + s @ frame.matrix.T
+
+    def image_vectors(self, offset: np.ndarray) -> np.ndarray:
+        """M (H M)^-1 offset: the images in the servo's cell H."""
+        k = np.rint(offset @ self.frame().inverse.T)
+        m_xy, m_xz, m_yz = (float(m) for m in self.lattice)
+        change = np.array([[1.0, m_xy, m_xz], [0.0, 1.0, m_yz], [0.0, 0.0, 1.0]])
+        return k @ change.T
 
     def build_positions(self, particles):
         """x + H k of every row."""

@@ -70,7 +70,11 @@ class MaterialConfig:
     density: float = 2600.0
     """Grain density rho [kg/m^3]."""
     generation_friction_angle_deg: float = 20.0
-    """Friction angle during radius expansion and consolidation [deg] (rolling off then)."""
+    """Friction angle during radius expansion and consolidation [deg]."""
+    generation_rolling_stiffness: float = 0.0
+    """alpha_r during radius expansion and consolidation [-] (0, the paper's: no rolling
+    resistance then; a rolling resistance, with a high generation friction, prepares a looser
+    sample: docs/triaxial.md "Aiming at a porosity")."""
     shear_modulus: float = 29.0e9
     """Grain shear modulus G [Pa] (hertz_mindlin; quartz)."""
     poisson_ratio: float = 0.25
@@ -87,6 +91,10 @@ class MaterialConfig:
             require(_finite(value) and 0 <= value < 90, f"material.{key}", value, "in [0, 90)")
         require(_finite(self.rolling_stiffness) and self.rolling_stiffness >= 0,
                 "material.rolling_stiffness", self.rolling_stiffness, ">= 0")
+        require(_finite(self.generation_rolling_stiffness)
+                and self.generation_rolling_stiffness >= 0,
+                "material.generation_rolling_stiffness", self.generation_rolling_stiffness,
+                ">= 0")
         require(isinstance(self.rolling_plastic_coefficient, int | float)
                 and self.rolling_plastic_coefficient >= 0,
                 "material.rolling_plastic_coefficient", self.rolling_plastic_coefficient,

@@ -217,8 +217,9 @@ def non_affine_motion(sim, contacts: dict, reference_lengths) -> np.ndarray:
     a, b = contacts["pid_a"], contacts["pid_b"]
     d = contacts["normal"] * contacts["distance"][:, None]
     x, x0 = state["position"], state["position_start"]
-    length = np.asarray(sim.walls.lengths, dtype=float)
-    images = np.rint((d - (x[b] - x[a])) / length)  # k_b - k_a: zero with walls
+    # k_b - k_a in the cell the shear started from (zero with walls); that cell was the box
+    # ``reference_lengths`` (a sheared cell starts its shear untilted)
+    images = sim.boundary.image_vectors(d - (x[b] - x[a]))
     d0 = x0[b] - x0[a] + images * np.asarray(reference_lengths, dtype=float)
     cross = np.zeros((spheres, 3, 3))
     gram = np.zeros((spheres, 3, 3))

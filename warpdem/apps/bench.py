@@ -3,8 +3,9 @@
 The sample is prepared with the triaxial phases (Chende sand parameters, uniform radii of mean
 0.09 mm, radius expansion and servo consolidation to 100 kPa with loose criteria), or loaded from
 a packing file and consolidated, and with ``--tile K`` copied K x K x K times; then ``steps`` steps
-of triaxial compression are timed. Only those steps count; preparation and kernel compilation
-are excluded.
+of triaxial compression are timed (in a cell that a test shears, ``--set test.mode=simple_shear``,
+with a simple shear in xz at the same rate). Only those steps count; preparation and kernel
+compilation are excluded.
 """
 
 import time
@@ -14,6 +15,7 @@ from mpi4py import MPI
 
 from warpdem.config import build_config, with_assignments
 from warpdem.types import DTYPE_NAME
+from warpdem.walls.servo import AxisControl
 
 
 def bench_config(particles: int, packing: str | None, device: str, seed: int,
@@ -65,6 +67,8 @@ def run_bench(comm: MPI.Comm, particles: int, steps: int, packing: str | None, d
     sim = test.sim
     sim.walls.set_stress((0, 1), config.test.confining_pressure)
     sim.walls.set_strain_rate(2, config.test.strain_rate)
+    if sim.boundary.sheared:  # a test that shears the cell: simple shear in xz besides
+        sim.walls.set_shear(1, AxisControl.STRAIN_RATE, config.test.strain_rate)
     sim.step(10)  # settle the first rebuild of the new phase
     for key in sim.timers:
         sim.timers[key] = 0.0

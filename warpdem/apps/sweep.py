@@ -27,6 +27,7 @@ import numpy as np
 from warpdem.config import (ConfigError, config_to_dict, config_to_toml, load_config,
                             parse_assignment)
 from warpdem.io import outdir
+from warpdem.protocol import boundary_name
 
 log = logging.getLogger(__name__)
 
@@ -35,8 +36,9 @@ PREPARATION_FREE = {"material.friction_angle_deg", "material.rolling_stiffness",
                     "test.mode", "test.strain_rate", "test.axial_strain", "test.drainage",
                     "test.cyclic_control", "test.cyclic_amplitude", "test.cycles",
                     "test.axial_stress_max", "test.b_value", "test.stages",
-                    "test.rate_ramp_steps"}
-"""Keys that only act after consolidation (tables ``output`` too)."""
+                    "test.rate_ramp_steps", "test.shear_strain", "test.cyclic_stress_ratio"}
+"""Keys that only act after consolidation (tables ``output`` too); the boundary a test runs
+in (a sheared cell for a test that shears it) is part of the preparation key."""
 
 TABLE_KEYS = ["young_modulus", "young_modulus_50", "poisson_ratio", "peak_friction_angle_deg",
               "dilatancy_angle_deg", "porosity_initial", "peak_deviator_stress",
@@ -46,7 +48,9 @@ TABLE_KEYS = ["young_modulus", "young_modulus_50", "poisson_ratio", "peak_fricti
 MODE_KEYS = ["drainage", "stages_completed", "mean_effective_stress_final",
              "deviator_stress_final", "excess_pore_pressure_final", "excess_pore_pressure_max",
              "phase_transformation_mean_stress", "phase_transformation_deviator_stress",
-             "phase_transformation_axial_strain", "cycles_completed", "liquefaction_cycle", "k0",
+             "phase_transformation_axial_strain", "cycles_completed", "liquefaction_cycle",
+             "shear_modulus", "peak_stress_ratio", "pore_pressure_ratio_max",
+             "liquefaction_cycle_pore_pressure", "liquefaction_cycle_strain", "k0",
              "axial_stress_reached", "constrained_modulus", "compression_index",
              "swelling_index", "void_ratio_initial", "void_ratio_final", "b_value_at_peak",
              "lode_angle_deg", "mean_stress_deviation_max",
@@ -134,6 +138,7 @@ def preparation_key(config) -> str:
     for dotted in PREPARATION_FREE:
         table, key = dotted.split(".")
         values[table].pop(key)
+    values["boundary"] = boundary_name(config)
     return json.dumps(values, sort_keys=True)
 
 

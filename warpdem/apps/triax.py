@@ -149,10 +149,11 @@ FAILURES = (UnstableError, PhaseBudgetError, DecompositionError, TestFailure)
 
 
 def preparation_material(material: MaterialConfig, friction_deg: float) -> MaterialConfig:
-    """The material of expansion and consolidation: friction ``friction_deg``, no rolling or
-    twisting resistance."""
+    """The material of expansion and consolidation: friction ``friction_deg``, the rolling
+    stiffness ``generation_rolling_stiffness``, no twisting resistance."""
     return dataclasses.replace(material, friction_angle_deg=friction_deg,
-                               rolling_stiffness=0.0, twisting_stiffness=0.0)
+                               rolling_stiffness=material.generation_rolling_stiffness,
+                               twisting_stiffness=0.0)
 
 
 class Triaxial:

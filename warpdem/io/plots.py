@@ -89,11 +89,52 @@ def _rose_plot(plt, directory: Path, curves: dict, summary: dict, title: str) ->
     return _save(fig, directory / "rose.png")
 
 
+def stage_progress(stage: np.ndarray) -> np.ndarray:
+    """Each row's stage plus its place in the stage's rows, 0 at the first to 1 at the last
+    (a continuous count of stages)."""
+    out = stage.astype(float)
+    for value in np.unique(stage):
+        rows = np.nonzero(stage == value)[0]
+        out[rows] += np.linspace(0.0, 1.0, len(rows))
+    return out
+
+
+def _simple_shear_plot(plt, directory: Path, curves: dict, summary: dict, test,
+                       title: str) -> Path:
+    """simple_shear.png: tau against gamma (the loops of a cyclic test), the stress path tau
+    against sigma_v, and r_u (undrained) or eps_v (drained) against the cycles (a cyclic
+    test: half a cycle per stage, ``stage_progress``) or against gamma."""
+    gamma, tau = 100 * curves["shear_strain"], curves["shear_stress"] / 1e3
+    sv = curves["axial_stress"]
+    fig, (a, b, c) = plt.subplots(3, 1, figsize=(6, 11))
+    a.plot(gamma, tau, "k-", lw=0.8)
+    a.set_xlabel("shear strain gamma_xz [%]")
+    a.set_ylabel("shear stress tau_xz [kPa]")
+    a.set_title(f"{title}\nphi = atan(tau / sigma_v) = "
+                f"{_angle(summary, 'peak_friction_angle_deg')}")
+    b.plot(sv / 1e3, tau, "k-", lw=0.8)
+    b.set_xlabel("vertical effective stress sigma'_v [kPa]")
+    b.set_ylabel("shear stress tau_xz [kPa]")
+    b.set_title("stress path")
+    cyclic = test.mode == "cyclic_simple_shear"
+    x = 0.5 * stage_progress(curves["stage"]) if cyclic else gamma
+    if test.drainage == "undrained":
+        c.plot(x, 1.0 - sv / sv[0], "k-", lw=0.8)
+        c.axhline(0.95, color="0.6", ls="--", lw=0.8)
+        c.set_ylabel("pore pressure ratio r_u [-]")
+    else:
+        c.plot(x, 100 * curves["volumetric_strain"], "k-", lw=0.8)
+        c.set_ylabel("volumetric strain [%] (contraction +)")
+    c.set_xlabel("cycles (half a cycle per stage)" if cyclic else "shear strain gamma_xz [%]")
+    fig.tight_layout()
+    return _save(fig, directory / "simple_shear.png")
+
+
 def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path]:
     """response.png (q and eps_v against eps_a, the paper's Figure 3) and stress_path.png
     (q against p) for every mode; network.png where the network was recorded; loops.png and
     cycles.png for cyclic tests, oedometer.png (K0 path and e - log sigma'_v) for oedometer
-    tests. ``test``: the TestConfig."""
+    tests, simple_shear.png for the tests that shear a cell. ``test``: the TestConfig."""
     plt = _pyplot()
     directory.mkdir(parents=True, exist_ok=True)
     ea = 100 * curves["axial_strain"]
@@ -149,6 +190,9 @@ def write_plots(directory: Path, curves: dict, summary: dict, test) -> list[Path
         written.append(_network_plot(plt, directory, curves, ea, title))
         if "normal_rose" in curves:
             written.append(_rose_plot(plt, directory, curves, summary, title))
+
+    if "shear_strain" in curves:
+        written.append(_simple_shear_plot(plt, directory, curves, summary, test, title))
 
     if test.mode == "oedometer":
         sv, sh = curves["axial_stress"], curves["lateral_stress"]

@@ -86,11 +86,22 @@ def read_attrs(path: Path) -> dict:
         return {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
 
 
+SHEAR_CURVE_COLUMNS = ("shear_strain_xy", "shear_strain_xz", "shear_strain_yz",
+                       "shear_stress_xy", "shear_stress_xz", "shear_stress_yz")
+"""The columns curves.csv adds for a test that shears its cell (gamma [-], tau [Pa])."""
+
+
 def write_curves(path: Path, series: dict) -> None:
-    """curves.csv: the main curves, one row per record."""
+    """curves.csv: the main curves, one row per record (and the shear strains and stresses of a
+    sheared cell)."""
+    names = list(CURVE_COLUMNS)
     columns = [np.asarray(series[name]) for name in CURVE_COLUMNS]
+    if "shear_strain" in series:
+        names += SHEAR_CURVE_COLUMNS
+        columns += list(np.asarray(series["shear_strain"]).T)
+        columns += list(np.asarray(series["shear_stress"]).T)
     with atomic_path(path) as tmp, open(tmp, "w") as f:
-        f.write(",".join(CURVE_COLUMNS) + "\n")
+        f.write(",".join(names) + "\n")
         for row in zip(*columns):
             f.write(",".join(repr(float(v)) if not isinstance(v, np.integer) else str(v)
                              for v in row) + "\n")

@@ -156,9 +156,7 @@ class VtuWriter:
     def _write_walls(self, frame: int, sim, stresses: np.ndarray) -> None:
         import meshio
 
-        lo, hi = sim.walls.lower, sim.walls.upper
-        corners = np.array([[lo[0] if i & 1 == 0 else hi[0], lo[1] if i & 2 == 0 else hi[1],
-                             lo[2] if i & 4 == 0 else hi[2]] for i in range(8)])
+        corners = sim.boundary.corners()
         quads = np.array([[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6],
                           [0, 1, 3, 2], [4, 5, 7, 6]])
         box = sim.boundary.frame_name

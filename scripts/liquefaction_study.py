@@ -1,0 +1,85 @@
+"""Cyclic liquefaction in constant-volume cyclic simple shear (docs/validation.md "Cyclic
+liquefaction in simple shear"): a loose and a dense 10,000-sphere periodic cell of the paper's
+Chende sand parameters, each prepared once and sheared at several cyclic stress ratios with
+``warpdem sweep``; writes the tested values to docs/runs/liquefaction.csv and each cycle's r_u
+and double amplitude to docs/runs/liquefaction_cycles.csv.
+
+    .venv/bin/python scripts/liquefaction_study.py [--out runs/liquefaction] [--ranks 1]
+
+Resumable: a sweep run again with the same settings skips the tests whose summary.json
+exists, so running this again after an interruption continues where it stopped.
+"""
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
+          "--set", "test.mode='cyclic_simple_shear'", "--set", "test.drainage='undrained'",
+          "--set", "test.cyclic_control='stress'", "--set", "test.cycles=40",
+          "--set", "test.strain_rate=68.9", "--set", "test.shear_strain=0.1",
+          "--set", "output.record_interval=2000"]
+"""Undrained (constant volume) stress-controlled cycles at tau = +-CSR sigma'_v0 (100 kPa), at
+the quick preset's shear rate (inertial number 1e-3), up to 40 cycles or |gamma| = 10 %."""
+
+SAMPLES = {
+    # loose: high friction and a rolling resistance while the radii grow (docs/triaxial.md
+    # "Aiming at a porosity"), then densified to the goal by lowering the friction
+    "loose": (["--set", "material.generation_friction_angle_deg=45.0",
+               "--set", "material.generation_rolling_stiffness=0.3",
+               "--set", "prepare.target_porosity=0.42"], "0.15,0.2,0.25"),
+    # dense: the paper's preparation densified to 0.39 (docs/periodic.md "Measured")
+    "dense": (["--set", "prepare.target_porosity=0.39"], "0.2,0.25"),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "runs" / "liquefaction"))
+    parser.add_argument("--ranks", type=int, default=1)
+    args = parser.parse_args()
+    out = Path(args.out)
+    rows, cycles = [], []
+    for sample, (settings, ratios) in SAMPLES.items():
+        directory = out / sample
+        command = [sys.executable, "-m", "warpdem", "sweep", *COMMON, *settings, "--vary",
+                   f"test.cyclic_stress_ratio={ratios}", "--output-dir", str(directory)]
+        if args.ranks > 1:
+            command = [str(Path(sys.executable).with_name("mpirun")), "-n", str(args.ranks),
+                       *command]
+        print(" ".join(command), flush=True)
+        subprocess.run(command, check=True, cwd=ROOT)
+        for test in sorted(directory.glob("test.cyclic_stress_ratio=*")):
+            summary = json.loads((test / "summary.json").read_text())
+            ratio = float(test.name.split("=")[1])
+            rows.append({
+                "sample": sample, "porosity": summary["porosity_initial"],
+                "coordination_number": summary["coordination_number_initial"],
+                "cyclic_stress_ratio": ratio, "cycles_completed": summary["cycles_completed"],
+                "liquefaction_cycle_pore_pressure": summary["liquefaction_cycle_pore_pressure"],
+                "liquefaction_cycle_strain": summary["liquefaction_cycle_strain"],
+                "pore_pressure_ratio_max": summary["pore_pressure_ratio_max"],
+                "shear_modulus": summary["shear_modulus"], "steps": summary["steps"],
+                "wall_time_s": summary["wall_time_s"]})
+            for row in summary["cycles"]:
+                cycles.append({"sample": sample, "cyclic_stress_ratio": ratio,
+                               "cycle": row["cycle"], "complete": row["complete"],
+                               "pore_pressure_ratio_max": row["pore_pressure_ratio_max"],
+                               "double_amplitude_strain": row["double_amplitude_strain"],
+                               "secant_shear_modulus": row.get("secant_shear_modulus"),
+                               "damping_ratio": row.get("damping_ratio")})
+    for name, table in (("liquefaction.csv", rows), ("liquefaction_cycles.csv", cycles)):
+        with open(ROOT / "docs" / "runs" / name, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(table[0]))
+            writer.writeheader()
+            writer.writerows(table)
+        print(f"wrote docs/runs/{name}")
+
+
+if __name__ == "__main__":
+    main()
