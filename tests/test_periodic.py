@@ -107,8 +107,7 @@ def test_a_cell_shorter_than_two_halos_is_refused():
 
 @pytest.mark.parametrize("assignment, fragment", [
     ('sample.boundary="box"', "sample.boundary = 'box': must be 'walls' or 'periodic'"),
-    ('sample.packing_file="x.txt"', "sample.packing_file = 'x.txt': must be empty with "
-                                     "sample.boundary = 'periodic'"),
+    ('sample.packing_file="x.txt"', "sample.packing_file = 'x.txt': file not found"),
     ("servo.max_velocity=0.0", "servo.max_velocity = 0.0: must be a positive speed"),
 ])
 def test_bad_periodic_settings_exit_2_with_one_line(tmp_path, assignment, fragment):

@@ -282,3 +282,46 @@ def test_vtu_frames_of_a_sheared_cell_draw_the_tilted_cell_with_the_spheres_insi
     ends = net.points[net.cells_dict["line"]]
     length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
     assert len(length) > 100 and length.max() < 2.0 * particles.point_data["radius"].max()
+
+
+@pytest.mark.integration  # whole runs: left out by run_tests.sh --fast
+def test_a_periodic_packing_imported_with_its_cell_starts_a_periodic_run(tmp_path):
+    """The consolidated tiny cell, imported from its results.h5 and from a text file with its
+    '# cell' line, starts a periodic run that consolidates at once (its first row, 100 steps
+    in, at 100 kPa with the source's contacts); a cell
+    5 % too short overlaps across its faces and a file without a cell line is refused, each
+    with exit 2 and one line."""
+    from warpdem.io.results import read_results
+    from warpdem.packing import write_packing
+
+    def triax(out, *settings):
+        return subprocess.run([sys.executable, "-m", "warpdem", "triax", "--preset", "tiny",
+                               "--set", "sample.boundary='periodic'", "--set",
+                               "test.axial_strain=0.002", *settings, "--output-dir", str(out)],
+                              capture_output=True, text=True, timeout=300)
+
+    source = tmp_path / "source"
+    assert triax(source).returncode == 0
+    series, final, _ = read_results(source / "results.h5")
+    lower, upper = series["wall_lower"][-1], series["wall_upper"][-1]
+    text = tmp_path / "cell.txt"
+    write_packing(text, final["position"], final["radius"], cell=(lower, upper, np.zeros(3)))
+    for name, path in (("from_h5", source / "results.h5"), ("from_text", text)):
+        result = triax(tmp_path / name, "--set", f"sample.packing_file='{path}'")
+        assert result.returncode == 0, result.stderr[-2000:]
+        imported, _, _ = read_results(tmp_path / name / "results.h5")
+        # the servo holds the packing as it came: 100 kPa after its first 100 steps, the
+        # contacts through the faces kept (a cell with a gap would lose them)
+        assert imported["mean_stress"][0] == pytest.approx(1e5, rel=0.05)
+        assert imported["coordination_number"][0] > 0.9 * series["coordination_number"][-1]
+    short = tmp_path / "short.txt"
+    write_packing(short, final["position"], final["radius"],
+                  cell=(lower, lower + 0.95 * (upper - lower), np.zeros(3)))
+    bare = tmp_path / "bare.txt"
+    write_packing(bare, final["position"], final["radius"])
+    for path, fragment in ((short, "across the cell's faces"), (bare, "no '# cell")):
+        result = triax(tmp_path / path.stem, "--set", f"sample.packing_file='{path}'")
+        assert result.returncode == 2, result.stderr[-2000:]
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and fragment in lines[0], result.stderr
+        assert not (tmp_path / path.stem).exists()

@@ -119,7 +119,9 @@ class SampleConfig:
     """Optional size distribution as [[diameter_m, percent_passing_by_mass], ...], increasing;
     replaces the uniform distribution when given."""
     packing_file: str = ""
-    """Import spheres instead of generating: text 'x y z r' lines or an earlier results.h5."""
+    """Import spheres instead of generating: text 'x y z r' lines or an earlier results.h5;
+    with sample.boundary = 'periodic' the file gives its cell too (a '# cell' line, or the
+    results of a periodic run: docs/periodic.md "An imported packing")."""
     box_porosity: float = 0.40
     """Porosity the (cubic) box is sized for with the nominal radii [-]."""
     cloud_porosity: float = 0.70
@@ -141,9 +143,6 @@ class SampleConfig:
                 "true or false")
         require(self.boundary in ("walls", "periodic"), "sample.boundary", self.boundary,
                 "'walls' or 'periodic'")
-        require(not (self.boundary == "periodic" and self.packing_file), "sample.packing_file",
-                self.packing_file, "empty with sample.boundary = 'periodic' (an imported "
-                "packing gets a box fitted to walls; a periodic cell generates its cloud)")
         require(isinstance(self.particles, int) and not isinstance(self.particles, bool)
                 and 2 <= self.particles <= 50_000_000, "sample.particles", self.particles,
                 "an integer in [2, 5e7]")

@@ -167,6 +167,68 @@ def read_packing(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return centres, radii
 
 
+def read_cell(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The periodic cell of a packing file (docs/periodic.md "An imported packing"): lower and
+    upper corner [m] and tilts (xy, xz, yz) [m], from a text file's line ``# cell xlo ylo zlo
+    xhi yhi zhi [xy xz yz]`` (LAMMPS's box values; the tilts 0 when left out) or, for a
+    warpdem results.h5 of a periodic run, its last recorded cell."""
+    path = Path(path)
+    where = f"sample.packing_file = {str(path)!r}"
+    if path.suffix in (".h5", ".hdf5"):
+        import h5py
+        import tomllib
+
+        with h5py.File(path, "r") as f:
+            config = tomllib.loads(f.attrs.get("config", ""))
+            if config.get("sample", {}).get("boundary") != "periodic":
+                raise ConfigError(f"{where}: not the results of a periodic run (no cell to "
+                                  f"start a periodic run in)")
+            series = f["series"]
+            tilt = (np.asarray(series["cell_tilt"][-1]) if "cell_tilt" in series
+                    else np.zeros(3))
+            return (np.asarray(series["wall_lower"][-1], dtype=np.float64),
+                    np.asarray(series["wall_upper"][-1], dtype=np.float64),
+                    np.asarray(tilt, dtype=np.float64))
+    for line in path.read_text().splitlines():
+        words = line.strip().lstrip("#").split()
+        if line.strip().startswith("#") and words[:1] == ["cell"]:
+            try:
+                values = [float(v) for v in words[1:]]
+            except ValueError:
+                values = []
+            if len(values) not in (6, 9) or not all(math.isfinite(v) for v in values):
+                raise ConfigError(f"{where}: '{line.strip()[:60]}' must be '# cell xlo ylo zlo "
+                                  f"xhi yhi zhi [xy xz yz]' (numbers) [m]")
+            lower, upper = np.array(values[0:3]), np.array(values[3:6])
+            if np.any(upper <= lower):
+                raise ConfigError(f"{where}: the cell's upper corner must lie above its lower "
+                                  f"corner on every axis")
+            return lower, upper, np.array(values[6:9] if len(values) == 9 else [0.0] * 3)
+    raise ConfigError(f"{where}: no '# cell xlo ylo zlo xhi yhi zhi [xy xz yz]' line: a "
+                      f"periodic run needs the packing's cell")
+
+
+def worst_periodic_overlap(centres: np.ndarray, radii: np.ndarray, frame
+                           ) -> tuple[float, int, int]:
+    """``worst_overlap`` with the periodic images of the spheres within 2 R_max of a face of
+    the cell ``frame`` (warpdem/cell.py ``CellFrame``): the overlaps across the faces count
+    too (the pair's indices those of the spheres)."""
+    inside = frame.wrapped(centres)
+    s = frame.fractional(inside)
+    reach = 2.0 * float(radii.max()) / frame.heights
+    points, owners = [inside], [np.arange(len(radii))]
+    for shift in np.array(np.meshgrid(*[(-1, 0, 1)] * 3, indexing="ij")).reshape(3, -1).T:
+        if not shift.any():
+            continue
+        near = np.all(np.where(shift > 0, s < reach, True) & np.where(shift < 0, s > 1 - reach,
+                                                                      True), axis=1)
+        points.append(inside[near] + frame.offset(shift))
+        owners.append(np.nonzero(near)[0])
+    owner = np.concatenate(owners)
+    overlap, i, j = worst_overlap(np.concatenate(points), radii[owner])
+    return (overlap, int(owner[i]), int(owner[j])) if i >= 0 else (overlap, i, j)
+
+
 MAX_IMPORT_OVERLAP = 0.05
 """Largest overlap of an imported pair over the smaller radius [-]: a consolidated packing at
 500 kPa overlaps by about 1e-3 of a radius; 5 % means the file is not a packing."""
@@ -217,10 +279,17 @@ def fitted_box(centres: np.ndarray, radii: np.ndarray) -> tuple[np.ndarray, np.n
     return (centres - radii[:, None]).min(axis=0), (centres + radii[:, None]).max(axis=0)
 
 
-def write_packing(path: str | Path, centres: np.ndarray, radii: np.ndarray) -> None:
-    """Write 'x y z r' lines (readable by ``read_packing`` and YADE's ymport.text)."""
+def write_packing(path: str | Path, centres: np.ndarray, radii: np.ndarray,
+                  cell: tuple | None = None) -> None:
+    """Write 'x y z r' lines (readable by ``read_packing`` and YADE's ymport.text); ``cell``:
+    (lower, upper, tilts) [m] of a periodic packing, written as its ``# cell`` line
+    (``read_cell``)."""
     with open(path, "w") as f:
         f.write("# x y z r [m], warpdem\n")
+        if cell is not None:
+            lower, upper, tilt = (np.asarray(v, dtype=np.float64) for v in cell)
+            f.write("# cell " + " ".join(repr(float(v)) for v in (*lower, *upper, *tilt))
+                    + "\n")
         for x, r in zip(centres, radii):
             f.write(" ".join(repr(float(v)) for v in (*x, r)) + "\n")
 

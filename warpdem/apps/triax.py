@@ -30,17 +30,19 @@ from mpi4py import MPI
 from warpdem import stop
 from warpdem.analysis import SIMPLE_SHEAR_MODES, analyze, chang_model, dimensionless_numbers
 from warpdem.apps.expansion import ExpansionControl
+from warpdem.cell import CellFrame
 from warpdem.config import Config, ConfigError, MaterialConfig
 from warpdem.contact.registry import LAWS
 from warpdem.diagnostics import (contact_stress, diagnostics, escaped, measure_contacts,
                                  network)
 from warpdem.fabric import missing_row
-from warpdem.packing import (box_for, fitted_box, morton_order, random_cloud, read_packing,
-                             sample_radii)
+from warpdem.packing import (MAX_IMPORT_OVERLAP, box_for, fitted_box, morton_order,
+                             random_cloud, read_cell, read_packing, sample_radii,
+                             worst_periodic_overlap)
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
 from warpdem.protocol import (SHEAR_CONDITIONS, STRESS_CONDITIONS, parse_stages, peak_stress,
-                               planned_steps, shear_rate, stages_for)
+                               planned_steps, shear_rate, shears, stages_for)
 from warpdem.recorder import Recorder
 from warpdem.parallel.domain import DecompositionError
 from warpdem.simulation import Simulation, UnstableError
@@ -68,12 +70,34 @@ MAX_INERTIAL_NUMBER = 1e-2
 paper's quasi-static limit (its Figure 4)."""
 
 
+def imported_cell(config: Config, centres: np.ndarray, radii: np.ndarray) -> tuple:
+    """((lower, upper), tilts) [m] of an imported periodic packing's cell (warpdem/packing.py
+    ``read_cell``), checked: no overlap across its faces beyond MAX_IMPORT_OVERLAP (a cell that
+    does not fit the packing), and a tilted cell only for a test that shears it."""
+    path = config.sample.packing_file
+    lower, upper, tilt = read_cell(path)
+    where = f"sample.packing_file = {str(path)!r}"
+    if np.any(tilt != 0.0) and not shears(config.test):
+        raise ConfigError(f"{where}: a tilted cell (xy xz yz = {' '.join(map(str, tilt))}) "
+                          f"needs a test that shears it (shear components in its stages)")
+    overlap, i, j = worst_periodic_overlap(centres, radii, CellFrame(lower, upper - lower, tilt))
+    if overlap > MAX_IMPORT_OVERLAP:
+        raise ConfigError(f"{where}: spheres {i} and {j} (0-based) overlap by {overlap:.3g} of "
+                          f"the smaller radius across the cell's faces, more than "
+                          f"{MAX_IMPORT_OVERLAP:g}: the cell does not fit the packing")
+    return (lower, upper), tilt
+
+
 def check_plan(config: Config) -> None:
     """ConfigError for a test that cannot give usable values, before anything runs: too few
     spheres, too many planned shear steps, a dynamic inertial number, or a stress the grains
-    cannot carry; an imported packing (sample.packing_file) is read for its radii (a
-    ConfigError when it is unusable)."""
-    radii = read_packing(config.sample.packing_file)[1] if config.sample.packing_file else None
+    cannot carry; an imported packing (sample.packing_file) is read for its radii, and in a
+    periodic run for its cell (a ConfigError when it is unusable)."""
+    radii = None
+    if config.sample.packing_file:
+        centres, radii = read_packing(config.sample.packing_file)
+        if config.sample.boundary == "periodic":
+            imported_cell(config, centres, radii)
     s, t, m = config.sample, config.test, config.material
     if radii is not None:
         count, r_min, r_mean = len(radii), float(radii.min()), float(radii.mean())
@@ -196,8 +220,11 @@ class Triaxial:
         c = self.config
         rng = np.random.default_rng(c.sample.seed)
         sigma = c.test.confining_pressure
+        tilt = np.zeros(3)
         if packing is None and c.sample.packing_file:
             packing = read_packing(c.sample.packing_file)
+            if c.sample.boundary == "periodic":
+                box, tilt = imported_cell(c, *packing)
         if packing is not None:
             centres, radii = packing
             if box is None:
@@ -218,6 +245,7 @@ class Triaxial:
         area = float((upper - lower)[0] * (upper - lower)[1])
         servo = WallServo(lower, upper, c.servo.stress_damping, c.servo.memory,
                           c.servo.max_velocity)
+        servo.tilt[:] = tilt
         material = preparation_material(c.material, c.material.generation_friction_angle_deg)
         sim = Simulation.for_config(c, self.comm, servo, float(np.mean(radii)), material,
                                     force_scale=sigma * area)
