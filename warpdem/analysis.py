@@ -300,7 +300,7 @@ def simple_shear_values(c: dict, test) -> dict:
     undrained = test.drainage == "undrained"
     ru = 1.0 - sv / sv[0]
     first = c["stage"] == 0
-    elastic = first & (np.abs(gamma) <= ELASTIC_STRAIN)
+    elastic = first & (np.abs(gamma) <= ELASTIC_STRAIN) & np.isfinite(tau)
     ratio = np.abs(tau) / np.where(sv > 0, sv, np.nan)
     k = int(np.nanargmax(ratio)) if np.isfinite(ratio).any() else 0
     out = {"shear_modulus": _slope(gamma[elastic], tau[elastic]) if elastic.sum() >= 3

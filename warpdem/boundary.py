@@ -33,6 +33,8 @@ FIXED_POINT_BITS = 40
 """Boundary sums are int64 multiples of scale * 2^-40 (scale: a typical wall force or
 stiffness)."""
 OFF_DIAGONAL = ~np.eye(3, dtype=bool)
+IDENTITY = (1.0, 0.0, 0.0, 1.0, 0.0, 1.0)
+"""The upper-triangular identity (xx, xy, xz, yy, yz, zz)."""
 
 
 class Boundary:
@@ -572,14 +574,18 @@ class ShearedCell(PeriodicCell):
     def __init__(self, servo: WallServo, device: str, force_resolution: float):
         super().__init__(servo, device, force_resolution)
         self.shear_stress = True
+        # every step sums the off-diagonal stress, so the sums a checkpoint restores hold it
+        self._shear_wanted_host[0] = 1
+        write_back(self._shear_wanted, self._shear_wanted_host)
         self._remap = wp.zeros(4, dtype=Vec3, device=device)
         self._remap_host = self._remap.numpy()
         """The affine remap's old and new lower corner, diagonal of F and (F_xy, F_xz,
         F_yz)."""
         self.shear_rate = np.zeros(3)
         """The off-diagonal velocity gradient (L_xy, L_xz, L_yz) of the last step [1/s]."""
-        self._total = np.eye(3)
-        """The product of the deformations F since the last build."""
+        self._total = IDENTITY
+        """The product of the deformations F since the last build (xx, xy, xz, yy, yz,
+        zz)."""
         self.lattice = np.zeros(3, dtype=np.int64)
         """(m_xy, m_xz, m_yz): the whole edges the cell's tilts are shifted by from the
         servo's (flips)."""
@@ -667,7 +673,7 @@ class ShearedCell(PeriodicCell):
         wp.launch(periodic_cell.sheared_image_positions, dim=p.total_count,
                   inputs=[p.position, p.image, Vec3(*self.servo.lengths), Vec3(*self.tilt())],
                   outputs=[positions], device=self.device)
-        self._total = np.eye(3)
+        self._total = IDENTITY
         return positions
 
     def take_reduced(self, reduced: np.ndarray, dt: float, exceeds, pair_span: float) -> tuple:
@@ -680,10 +686,21 @@ class ShearedCell(PeriodicCell):
             sums[6:10] = self._sums[6:10]
         self._set_sums(sums, servo.box_volume())
         servo.advance(self.face_force, self.face_stiffness, dt)
-        servo.advance_shear(self.shear_stresses(), float(np.mean(self.stiffness)), dt)
+        # (Python floats on these few numbers, as the servo's advance: numpy's per-call cost
+        # was most of this host work)
+        values = sums.tolist()
+        stress_unit = self.stress_resolution / self._volume
+        stiffness_unit = self.cell_stiffness_resolution / self._volume
+        tau = [-(values[3] * stress_unit), -(values[4] * stress_unit),
+               -(values[5] * stress_unit)]
+        gain = (values[6] * stiffness_unit + values[7] * stiffness_unit
+                + values[8] * stiffness_unit) / 3.0
+        servo.advance_shear(tau, gain, dt)
         self._as_faces()
         moved += self._deform_sheared(lower, lengths, tilt, dt) * pair_span
-        flip = bool(np.any(np.abs(self.tilt()) > 0.5 * servo.lengths[[0, 0, 1]]))
+        lx, ly, _ = servo.lengths.tolist()
+        xy, xz, yz = self.tilt().tolist()
+        flip = abs(xy) > 0.5 * lx or abs(xz) > 0.5 * lx or abs(yz) > 0.5 * ly
         return not math.isfinite(moved), exceeds(moved) or flip
 
     def _deform_sheared(self, old_lower: np.ndarray, old_lengths: np.ndarray,
@@ -709,9 +726,13 @@ class ShearedCell(PeriodicCell):
         self._launches["remap"].launch()
         self.rate = np.array([(fxx - 1.0) / dt, (fyy - 1.0) / dt, (fzz - 1.0) / dt])
         self.shear_rate = np.array([fxy / dt, fxz / dt, fyz / dt])
-        step = np.array([[fxx, fxy, fxz], [0.0, fyy, fyz], [0.0, 0.0, fzz]])
-        self._total = step @ self._total
-        return float(np.linalg.norm(self._total - np.eye(3)))
+        # the product of upper-triangular deformations since the build, F (x) total
+        txx, txy, txz, tyy, tyz, tzz = self._total
+        self._total = (fxx * txx, fxx * txy + fxy * tyy, fxx * txz + fxy * tyz + fxz * tzz,
+                       fyy * tyy, fyy * tyz + fyz * tzz, fzz * tzz)
+        txx, txy, txz, tyy, tyz, tzz = self._total
+        return math.sqrt((txx - 1.0) ** 2 + txy**2 + txz**2 + (tyy - 1.0) ** 2 + tyz**2
+                         + (tzz - 1.0) ** 2)
 
     def record_fields(self) -> dict:
         return {"shear_stress": self.shear_stresses(), "cell_tilt": self.servo.tilt.copy()}

@@ -71,7 +71,7 @@ SHEAR_STATE = ("tilt", "shear_goal", "shear_target", "shear_current", "shear_ram
 
 # the members ``advance`` compares with at every step, as module names (an enum member's
 # lookup through its class is slower: docs/performance.md "Host work")
-_STRAIN_RATE, _VOLUME = AxisControl.STRAIN_RATE, AxisControl.VOLUME
+_STRAIN_RATE, _VOLUME, _STRESS = AxisControl.STRAIN_RATE, AxisControl.VOLUME, AxisControl.STRESS
 _MEAN_STRESS, _B_VALUE = AxisControl.MEAN_STRESS, AxisControl.B_VALUE
 
 
@@ -211,10 +211,14 @@ class WallServo:
         if control != AxisControl.STRAIN_RATE:
             self.shear_current[component] = 0.0
 
-    def advance_shear(self, shear_stress: np.ndarray, stiffness: float, dt: float) -> None:
+    def advance_shear(self, shear_stress, stiffness: float, dt: float) -> None:
         """Move the tilts by one step (after ``advance``: they follow the new lengths) from
-        this step's shear stresses tau [Pa] and the servo gain ``stiffness`` [Pa]."""
-        gamma = self.tilt / np.asarray(self.previous_lengths)[list(SHEAR_EDGE)]
+        this step's shear stresses tau (xy, xz, yz) [Pa] and the servo gain ``stiffness``
+        [Pa]."""
+        # (Python floats, as ``advance``)
+        before, after = self.previous_lengths, self.lengths.tolist()
+        tilt = self.tilt.tolist()
+        gamma = [tilt[c] / before[SHEAR_EDGE[c]] for c in range(3)]
         for c, mode in enumerate(self.shear_control):
             if mode == _STRAIN_RATE:
                 rate = float(self.shear_current[c])
@@ -223,15 +227,19 @@ class WallServo:
                     rate += (float(self.shear_target[c]) - rate) / ramp
                     self.shear_current[c] = rate
                 gamma[c] += rate * dt
-            elif mode == AxisControl.STRESS:
-                limit = self.max_velocity * dt / float(self.lengths[SHEAR_EDGE[c]])
+            elif mode == _STRESS:
+                limit = self.max_velocity * dt / after[SHEAR_EDGE[c]]
                 error = float(self.shear_goal[c]) - float(shear_stress[c])
-                delta = error / stiffness if stiffness > 0.0 else float(np.sign(error)) * limit
+                if stiffness > 0.0:
+                    delta = error / stiffness
+                else:
+                    delta = limit if error > 0 else -limit if error < 0 else 0.0
                 delta = min(max(delta, -limit), limit)
-                step = (1.0 - self.stress_damping) * delta + self.memory * self.shear_previous[c]
+                step = ((1.0 - self.stress_damping) * delta
+                        + self.memory * float(self.shear_previous[c]))
                 self.shear_previous[c] = step
                 gamma[c] += step
-        self.tilt[:] = gamma * self.lengths[list(SHEAR_EDGE)]
+        self.tilt[:] = [gamma[c] * after[SHEAR_EDGE[c]] for c in range(3)]
 
     def fix(self, axes=(0, 1, 2)) -> None:
         """Stop the walls of ``axes``."""
