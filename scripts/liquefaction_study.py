@@ -32,7 +32,7 @@ SAMPLES = {
     # "Aiming at a porosity"), then densified to the goal by lowering the friction
     "loose": (["--set", "material.generation_friction_angle_deg=45.0",
                "--set", "material.generation_rolling_stiffness=0.3",
-               "--set", "prepare.target_porosity=0.42"], "0.15,0.2,0.25"),
+               "--set", "prepare.target_porosity=0.42"], "0.15,0.2,0.25,0.3"),
     # dense: the paper's preparation densified to 0.39 (docs/periodic.md "Measured")
     "dense": (["--set", "prepare.target_porosity=0.39"], "0.2,0.25"),
 }
@@ -55,6 +55,9 @@ def main() -> None:
         print(" ".join(command), flush=True)
         subprocess.run(command, check=True, cwd=ROOT)
         for test in sorted(directory.glob("test.cyclic_stress_ratio=*")):
+            # the values from the recorded series with this version's analysis
+            subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(test)], check=True,
+                           cwd=ROOT, stdout=subprocess.DEVNULL)
             summary = json.loads((test / "summary.json").read_text())
             ratio = float(test.name.split("=")[1])
             rows.append({
@@ -79,6 +82,52 @@ def main() -> None:
             writer.writeheader()
             writer.writerows(table)
         print(f"wrote docs/runs/{name}")
+    plot(rows, cycles, ROOT / "docs" / "runs" / "liquefaction.png")
+
+
+def plot(rows: list, cycles: list, path: Path) -> None:
+    """The cyclic resistance (CSR against the cycles to r_u >= 0.95; a test that did not
+    liquefy drawn at its last cycle with an arrow) and r_u per cycle of every test."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for sample, marker in (("loose", "o"), ("dense", "s")):
+        mine = [r for r in rows if r["sample"] == sample]
+        porosity = mine[0]["porosity"] if mine else float("nan")
+        done = [r for r in mine if r["liquefaction_cycle_pore_pressure"] is not None]
+        left.semilogx([r["liquefaction_cycle_pore_pressure"] for r in done],
+                      [r["cyclic_stress_ratio"] for r in done], "k" + marker + "-",
+                      label=f"{sample}, n = {porosity:.3f}", mfc="k" if sample == "loose"
+                      else "w")
+        for r in mine:
+            if r["liquefaction_cycle_pore_pressure"] is None:
+                left.annotate("", xy=(1.6 * r["cycles_completed"], r["cyclic_stress_ratio"]),
+                              xytext=(r["cycles_completed"], r["cyclic_stress_ratio"]),
+                              arrowprops={"arrowstyle": "->"})
+                left.plot([r["cycles_completed"]], [r["cyclic_stress_ratio"]], "k" + marker,
+                          mfc="w")
+        for r in mine:
+            mine_cycles = [c for c in cycles if c["sample"] == sample
+                           and c["cyclic_stress_ratio"] == r["cyclic_stress_ratio"]]
+            right.plot([c["cycle"] for c in mine_cycles],
+                       [c["pore_pressure_ratio_max"] for c in mine_cycles],
+                       "-" if sample == "loose" else "--",
+                       label=f"{sample}, CSR {r['cyclic_stress_ratio']:g}")
+    left.set_xlim(2, 100)
+    left.set_xlabel("cycles to r_u >= 0.95 (open: not liquefied in the cycles run)")
+    left.set_ylabel("CSR = tau / sigma'_v0")
+    left.set_title("cyclic resistance, constant-volume DSS, 10,000 spheres")
+    left.legend()
+    right.axhline(0.95, color="0.6", ls=":")
+    right.set_xlabel("cycle")
+    right.set_ylabel("largest r_u in the cycle")
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    print(f"wrote {path.relative_to(ROOT)}")
 
 
 if __name__ == "__main__":

@@ -282,6 +282,11 @@ def test_vtu_frames_of_a_sheared_cell_draw_the_tilted_cell_with_the_spheres_insi
     ends = net.points[net.cells_dict["line"]]
     length = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
     assert len(length) > 100 and length.max() < 2.0 * particles.point_data["radius"].max()
+    # VTK's own reader (what ParaView uses) reads the tilted cell as six quads
+    from vtk_helpers import load
+
+    cell = load(vtk / f"cell_{frame}.vtu")
+    assert cell.GetNumberOfPoints() == 8 and cell.GetNumberOfCells() == 6
 
 
 @pytest.mark.integration  # whole runs: left out by run_tests.sh --fast

@@ -353,6 +353,8 @@ class PeriodicCell(Boundary):
     periodic = True
     periodic_axes = (0, 1, 2)
     reduction_width = periodic_cell.CELL_SUM_SIZE + 1
+    remap_kernel = periodic_cell.remap_affine
+    """The affine remap of the rows after each step (``record``)."""
 
     def __init__(self, servo: WallServo, device: str, force_resolution: float):
         super().__init__(servo, device, force_resolution)
@@ -400,7 +402,7 @@ class PeriodicCell(Boundary):
         ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
         read = wp.array(np.nonzero(ghosts < 0)[0].astype(np.int32) + p.owned_count,
                         dtype=wp.int32, device=self.device)
-        remap = wp.launch(periodic_cell.remap_affine, dim=p.owned_count + read.shape[0],
+        remap = wp.launch(self.remap_kernel, dim=p.owned_count + read.shape[0],
                           inputs=[self._remap, p.owned_count, read, p.position, p.position_ref],
                           device=self.device, record_cmd=True)
         self._launches = {"remap": remap, "remap_rows": read}
@@ -570,6 +572,7 @@ class ShearedCell(PeriodicCell):
     name = "sheared"
     sheared = True
     motion_rows = periodic_cell.SHEARED_MOTION
+    remap_kernel = periodic_cell.remap_sheared
 
     def __init__(self, servo: WallServo, device: str, force_resolution: float):
         super().__init__(servo, device, force_resolution)
@@ -612,17 +615,6 @@ class ShearedCell(PeriodicCell):
         host[3] = self.tilt()
         host[4] = self.shear_rate
         return super().kernel_constants()
-
-    def record(self, particles) -> dict:
-        p = particles
-        ghosts = p.host("self_row", slice(p.owned_count, p.total_count))
-        read = wp.array(np.nonzero(ghosts < 0)[0].astype(np.int32) + p.owned_count,
-                        dtype=wp.int32, device=self.device)
-        remap = wp.launch(periodic_cell.remap_sheared, dim=p.owned_count + read.shape[0],
-                          inputs=[self._remap, p.owned_count, read, p.position, p.position_ref],
-                          device=self.device, record_cmd=True)
-        self._launches = {"remap": remap, "remap_rows": read}
-        return self._launches
 
     def frame(self) -> periodic_cell.CellFrame:
         return periodic_cell.CellFrame(self.servo.lower, self.servo.lengths, self.tilt())

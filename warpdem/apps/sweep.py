@@ -361,7 +361,9 @@ def write_sweep_plots(out: Path, rows: list[dict], keys: list[str]) -> list[Path
         for ax, (name, label, model) in zip(axes.flat, panels, strict=True):
             ax.plot(x, [row[name] if row[name] is not None else math.nan for row in rows],
                     "ko-", label="DEM")
-            chang = all(row["chang_young_modulus"] is not None for row in rows)
+            # (a value read back from a summary.json is None where it is undefined)
+            chang = all(row[k] is not None for row in rows
+                        for k in ("chang_young_modulus", "young_modulus", "young_modulus_over_y"))
             if model == "chang" and chang:
                 ax.plot(x, [row["chang_young_modulus"] / row["young_modulus"]
                             * row["young_modulus_over_y"] for row in rows], "b--",
