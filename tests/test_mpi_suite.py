@@ -295,10 +295,16 @@ def test_a_sheared_cell_is_bit_identical_on_1_to_4_ranks(tmp_path):
     assert_same_results(flips[0], flips[1])
 
 
-def test_kill_in_a_flipping_simple_shear_and_resume_on_three(tmp_path):
-    """SIGKILL a 2-rank simple shear that flips its cell, resume on 3 ranks: the tilts, the
-    flips' whole edges and the shear controls come back with the checkpoint; results equal
-    a clean run."""
+@pytest.mark.parametrize("settings", ["flipping", "cyclic"])
+def test_kill_in_a_sheared_cell_and_resume_on_three(tmp_path, settings):
+    """SIGKILL a 2-rank simple shear that flips its cell, and a 2-rank cyclic simple shear
+    (10 cycles), in the shear, resume on 3 ranks: the tilts, the flips' whole edges, the shear
+    controls and the stage come back with the checkpoint; results equal a clean run."""
     from restart_helpers import TINY
 
-    assert_kills_resume_exactly(tmp_path, TINY + FLIPPING_SIMPLE_SHEAR, ((13, 3),))
+    shear = (FLIPPING_SIMPLE_SHEAR if settings == "flipping"
+             else CYCLIC_SIMPLE_SHEAR + ["--set", "test.cycles=10"])
+    # the first checkpoint just after the preparation (about 7,300 steps): the kill lands in
+    # the shear
+    later = ["--set", "output.checkpoint_interval=8000"]
+    assert_kills_resume_exactly(tmp_path, TINY + shear + later, ((13, 3),))
