@@ -330,3 +330,24 @@ def test_a_periodic_packing_imported_with_its_cell_starts_a_periodic_run(tmp_pat
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and fragment in lines[0], result.stderr
         assert not (tmp_path / path.stem).exists()
+
+
+@pytest.mark.integration  # a whole run: left out by run_tests.sh --fast
+def test_the_shear_stress_servo_holds_its_goal(tmp_path):
+    """A stage ``xz=stress:2e4`` on the tiny cell (the vertical stress held at 100 kPa, the
+    lateral lengths fixed): tau_xz from its consolidated value to 20 kPa, held there to 0.5 %
+    over the last half of the stage's 4,000 steps, the shear strain it took recorded."""
+    from warpdem.io.results import read_results
+
+    result = subprocess.run(
+        [sys.executable, "-m", "warpdem", "triax", "--preset", "tiny", "--set",
+         "sample.boundary='periodic'", "--set", "test.mode='stages'", "--set",
+         "test.stages=['x=fixed y=fixed z=stress:1e5 xz=stress:2e4 until=steps:4000']",
+         "--output-dir", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    series, _, _ = read_results(tmp_path / "results.h5")
+    shear = series["phase"] == 3
+    tau = series["shear_stress"][shear][:, 1]
+    late = tau[len(tau) // 2:]
+    assert np.all(np.abs(late - 2e4) < 0.005 * 2e4)
+    assert series["shear_strain"][shear][-1, 1] > 0.0
