@@ -8,20 +8,14 @@ import numpy as np
 import pytest
 
 from helpers import scene
+from test_periodic import CELL as ORTHOGONAL_CELL
+from test_periodic import L, R, kn
 from warpdem.analysis import simple_shear_values
 from warpdem.cell import CellFrame, flipped_tilt
 from warpdem.config import load_config
 from warpdem.walls.servo import AxisControl
 
-Y = 1.0e8
-R = 1.0e-3
-L = 10.0e-3
-CELL = {"lower": [-L / 2] * 3, "upper": [L / 2] * 3, "boundary": "sheared"}
-
-
-def kn(r1, r2, young=Y):
-    # paper eq. 4: k_n = 2 Y R1 R2 / (R1 + R2)
-    return 2.0 * young * r1 * r2 / (r1 + r2)
+CELL = ORTHOGONAL_CELL | {"boundary": "sheared"}
 
 
 def frame_of(sim) -> CellFrame:
