@@ -69,9 +69,8 @@ def shear_curves(series: dict) -> dict:
     stage = np.asarray(series["stage"])[rows] if "stage" in series else np.zeros(len(sxx), int)
     network = {name: np.asarray(series[name], dtype=float)[rows] for name in NETWORK_SERIES
                if name in series}
-    if "cell_tilt" in series:  # a sheared cell: the xz component of simple shear
-        tilt = np.asarray(series["cell_tilt"], dtype=float)[rows]
-        network |= {"shear_strain": tilt[:, 1] / length[:, 2],
+    if "shear_strain" in series:  # a sheared cell: the xz component of simple shear
+        network |= {"shear_strain": np.asarray(series["shear_strain"], dtype=float)[rows, 1],
                     "shear_stress": np.asarray(series["shear_stress"], dtype=float)[rows, 1]}
     return network | {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
             "axial_stress": szz, "lateral_stress": lateral, "deviator_stress": szz - lateral,
@@ -298,7 +297,7 @@ def simple_shear_values(c: dict, test) -> dict:
     gamma, tau, sv = c["shear_strain"], c["shear_stress"], c["axial_stress"]
     ev = c["volumetric_strain"]
     undrained = test.drainage == "undrained"
-    ru = 1.0 - sv / sv[0]
+    ru = vertical_pore_pressure_ratio(c)
     first = c["stage"] == 0
     elastic = first & (np.abs(gamma) <= ELASTIC_STRAIN) & np.isfinite(tau)
     ratio = np.abs(tau) / np.where(sv > 0, sv, np.nan)
@@ -328,6 +327,13 @@ def simple_shear_values(c: dict, test) -> dict:
                     (row["cycle"] for row in loops
                      if row["double_amplitude_strain"] >= SIMPLE_SHEAR_DOUBLE_AMPLITUDE), None)}
     return out
+
+
+def vertical_pore_pressure_ratio(c: dict) -> np.ndarray:
+    """r_u = 1 - sigma'_v / sigma'_v0 of the shear rows (sigma'_v0 at the shear's start): the
+    excess pore pressure ratio of a constant-volume simple shear [-]."""
+    sv = c["axial_stress"]
+    return 1.0 - sv / sv[0]
 
 
 def sliding_slope(x: np.ndarray, y: np.ndarray, width: float) -> np.ndarray:

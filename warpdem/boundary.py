@@ -223,9 +223,7 @@ class Boundary:
     def corners(self) -> np.ndarray:
         """The 8 corners of the box or cell [m], shape (8, 3), corner i at (i & 1, i & 2,
         i & 4) of the edges (VTU frames)."""
-        lo, hi = self.servo.lower, self.servo.upper
-        return np.array([[(lo, hi)[(i >> axis) & 1][axis] for axis in range(3)]
-                         for i in range(8)])
+        return periodic_cell.box_corners(self.servo.lower, self.servo.upper)
 
     def image_vectors(self, offset: np.ndarray) -> np.ndarray:
         """The image differences k_b - k_a [-] (floats of whole numbers, shape (n, 3)) of
@@ -433,18 +431,23 @@ class PeriodicCell(Boundary):
         return buffer[:n + 1], 1
 
     def take_reduced(self, reduced: np.ndarray, dt: float, exceeds, pair_span: float) -> tuple:
-        n = periodic_cell.CELL_SUM_SIZE
-        moved = float(reduced[n:n + 1].view(np.float64)[0])
         servo = self.servo
         lower, lengths = servo.lower.copy(), servo.lengths
-        sums = reduced[:n].copy()
-        if not self._takes_stiffness:
-            sums[6:10] = self._sums[6:10]  # the held stiffness and touching pairs
-        self._set_sums(sums, servo.box_volume())
+        moved = self._take_sums(reduced)
         servo.advance(self.face_force, self.face_stiffness, dt)
         self._as_faces()
         moved += self._deform(lower, lengths, dt) * pair_span
         return not math.isfinite(moved), exceeds(moved)
+
+    def _take_sums(self, reduced: np.ndarray) -> float:
+        """Take the reduced cell sums of the step (the stiffness and touching pairs held on
+        the steps that do not take them); return the largest displacement [m]."""
+        n = periodic_cell.CELL_SUM_SIZE
+        sums = reduced[:n].copy()
+        if not self._takes_stiffness:
+            sums[6:10] = self._sums[6:10]  # the held stiffness and touching pairs
+        self._set_sums(sums, self.servo.box_volume())
+        return float(reduced[n:n + 1].view(np.float64)[0])
 
     def _deform(self, old_lower: np.ndarray, old_lengths: np.ndarray, dt: float) -> float:
         """Remap the rows that are read (``remap_affine``) affinely from the cell [old_lower,
@@ -648,8 +651,7 @@ class ShearedCell(PeriodicCell):
         """The cell H M's corners c + H M s, s in {0, 1}^3 (the spheres are drawn inside
         it)."""
         frame = self.frame()
-        s = np.array([[(i >> axis) & 1 for axis in range(3)] for i in range(8)], float)
-        return frame.lower + s @ frame.matrix.T
+        return frame.lower + periodic_cell.box_corners(np.zeros(3), np.ones(3)) @ frame.matrix.T
 
     def image_vectors(self, offset: np.ndarray) -> np.ndarray:
         """M (H M)^-1 offset: the images in the servo's cell H."""
@@ -669,25 +671,17 @@ class ShearedCell(PeriodicCell):
         return positions
 
     def take_reduced(self, reduced: np.ndarray, dt: float, exceeds, pair_span: float) -> tuple:
-        n = periodic_cell.CELL_SUM_SIZE
-        moved = float(reduced[n:n + 1].view(np.float64)[0])
         servo = self.servo
         lower, lengths, tilt = servo.lower.copy(), servo.lengths, servo.tilt.copy()
-        sums = reduced[:n].copy()
-        if not self._takes_stiffness:
-            sums[6:10] = self._sums[6:10]
-        self._set_sums(sums, servo.box_volume())
+        moved = self._take_sums(reduced)
         servo.advance(self.face_force, self.face_stiffness, dt)
-        # (Python floats on these few numbers, as the servo's advance: numpy's per-call cost
-        # was most of this host work)
-        values = sums.tolist()
-        stress_unit = self.stress_resolution / self._volume
+        # the gain: the mean axis stiffness (``stiffness``), on Python floats as the
+        # servo's advance (numpy's per-call cost was most of this host work)
         stiffness_unit = self.cell_stiffness_resolution / self._volume
-        tau = [-(values[3] * stress_unit), -(values[4] * stress_unit),
-               -(values[5] * stress_unit)]
-        gain = (values[6] * stiffness_unit + values[7] * stiffness_unit
-                + values[8] * stiffness_unit) / 3.0
-        servo.advance_shear(tau, gain, dt)
+        values = self._sums[6:9].tolist()
+        gain = (values[0] * stiffness_unit + values[1] * stiffness_unit
+                + values[2] * stiffness_unit) / 3.0
+        servo.advance_shear(self.shear_stresses(), gain, lengths, dt)
         self._as_faces()
         moved += self._deform_sheared(lower, lengths, tilt, dt) * pair_span
         lx, ly, _ = servo.lengths.tolist()
@@ -734,9 +728,12 @@ class ShearedCell(PeriodicCell):
 
     def shear_stresses(self) -> np.ndarray:
         """tau_xy, tau_xz, tau_yz of the last step [Pa]: minus the off-diagonal components of
-        the compression-positive stress, so positive under a positive shear strain."""
-        stress = self.stress
-        return -np.array([stress[0, 1], stress[0, 2], stress[1, 2]])
+        ``stress`` (compression positive), so positive under a positive shear strain (Python
+        floats: the servo reads them at every step); zero before any sums."""
+        if self._volume == 0.0:
+            return np.zeros(3)
+        unit = self.stress_resolution / self._volume
+        return np.array([-(value * unit) for value in self._sums[3:6].tolist()])
 
     def state(self) -> dict:
         return super().state() | {"shear_rate": [float(v) for v in self.shear_rate],

@@ -129,16 +129,6 @@ def image_code(difference: wp.vec3i) -> int:
 
 
 @wp.func
-def image_shift(code: int, length: Vec3) -> Vec3:
-    """(k_b - k_a) L [m] of a packed image difference (``image_code``): the offset of b's
-    image from b as seen from a (the contact kernels call it for pairs through a face only,
-    warpdem/contact/kernels.py)."""
-    return Vec3(Real((code & IMAGE_MASK) - IMAGE_BIAS) * length[0],
-                Real(((code >> IMAGE_BITS) & IMAGE_MASK) - IMAGE_BIAS) * length[1],
-                Real(((code >> (2 * IMAGE_BITS)) & IMAGE_MASK) - IMAGE_BIAS) * length[2])
-
-
-@wp.func
 def image_difference(code: int) -> wp.vec3i:
     """k_b - k_a of a packed image code (``image_code``)."""
     return wp.vec3i((code & IMAGE_MASK) - IMAGE_BIAS, ((code >> IMAGE_BITS) & IMAGE_MASK)
@@ -146,17 +136,31 @@ def image_difference(code: int) -> wp.vec3i:
 
 
 @wp.func
-def sheared_shift(code: int, length: Vec3, tilt: Vec3) -> Vec3:
-    """H (k_b - k_a) [m] of a packed image difference in a sheared cell, H the cell matrix
-    whose columns are the edges a = (L_x, 0, 0), b = (xy, L_y, 0), c = (xz, yz, L_z)
-    (``CellFrame``): the offset of b's image from b as seen from a. With zero tilts it is
-    ``image_shift`` to the bit."""
+def image_shift(code: int, length: Vec3) -> Vec3:
+    """(k_b - k_a) L [m] of a packed image difference (``image_code``): the offset of b's
+    image from b as seen from a (the contact kernels call it for pairs through a face only,
+    warpdem/contact/kernels.py)."""
     k = image_difference(code)
+    return Vec3(Real(k[0]) * length[0], Real(k[1]) * length[1], Real(k[2]) * length[2])
+
+
+@wp.func
+def lattice_offset(k: wp.vec3i, length: Vec3, tilt: Vec3) -> Vec3:
+    """H k [m] in a sheared cell, H the cell matrix whose columns are the edges a = (L_x, 0,
+    0), b = (xy, L_y, 0), c = (xz, yz, L_z) (``CellFrame``); with zero tilts the bits of
+    k L."""
     k0 = Real(k[0])
     k1 = Real(k[1])
     k2 = Real(k[2])
     return Vec3(k0 * length[0] + k1 * tilt[0] + k2 * tilt[1], k1 * length[1] + k2 * tilt[2],
                 k2 * length[2])
+
+
+@wp.func
+def sheared_shift(code: int, length: Vec3, tilt: Vec3) -> Vec3:
+    """H (k_b - k_a) [m] of a packed image difference in a sheared cell: the offset of b's
+    image from b as seen from a (``image_shift`` to the bit with zero tilts)."""
+    return lattice_offset(image_difference(code), length, tilt)
 
 
 @wp.func
@@ -322,8 +326,7 @@ def sheared_image_positions(position: wp.array(dtype=Vec3), image: wp.array(dtyp
                             length: Vec3, tilt: Vec3, out: wp.array(dtype=Vec3)):
     """x + H k of every row in a sheared cell (``image_positions``)."""
     i = wp.tid()
-    k = image[i]
-    out[i] = position[i] + sheared_shift(image_code(k), length, tilt)
+    out[i] = position[i] + lattice_offset(image[i], length, tilt)
 
 
 class CellFrame:
@@ -385,11 +388,16 @@ class CellFrame:
     def bounding_box(self, lower, upper) -> tuple[np.ndarray, np.ndarray]:
         """The Cartesian box around the points whose reference coordinates lie in [lower,
         upper] (a subdomain and its halo; the neighbour grid)."""
-        corners = np.array([[(lower, upper)[(m >> axis) & 1][axis] for axis in range(3)]
-                            for m in range(8)])
-        s = (corners - self.lower) / self.heights
+        s = (box_corners(lower, upper) - self.lower) / self.heights
         x = self.lower + s @ self.matrix.T
         return x.min(axis=0), x.max(axis=0)
+
+
+def box_corners(lower, upper) -> np.ndarray:
+    """The 8 corners of the box [lower, upper], shape (8, 3): corner i takes the upper bound
+    on axis a where bit a of i is set."""
+    return np.array([[(lower, upper)[(i >> axis) & 1][axis] for axis in range(3)]
+                     for i in range(8)], dtype=np.float64)
 
 
 def flipped_tilt(lengths, tilt) -> np.ndarray:

@@ -138,38 +138,36 @@ def _number(text: str, where: str) -> float:
     return value
 
 
-def parse_shear(text: str, where: str) -> AxisRule:
-    """A shear component's control from ``kind[:value]`` (see the module docstring)."""
+def _parse_rule(text: str, where: str, kinds: tuple, what: str) -> AxisRule:
+    """A control of one of ``kinds`` from ``kind[:value]``: a known kind, a value where the
+    kind takes one (a number), a rate not zero."""
     kind, _, raw = text.partition(":")
-    if kind not in SHEAR_KINDS:
-        raise ConfigError(f"{where}: unknown shear control {kind!r}; choose from "
-                          f"{', '.join(SHEAR_KINDS)}")
-    if (kind != "fixed") != bool(raw):
-        need = "needs a value (kind:value)" if kind != "fixed" else "takes no value"
-        raise ConfigError(f"{where}: {kind} {need}")
-    value = _number(raw, where) if raw else 0.0
-    if kind == "rate" and value == 0:
-        raise ConfigError(f"{where}: rate must be non-zero [1/s] (use fixed for no motion)")
-    return AxisRule(kind, value)
-
-
-def parse_axis(text: str, where: str) -> AxisRule:
-    """An axis control from ``kind[:value]`` (see the module docstring)."""
-    kind, _, raw = text.partition(":")
-    if kind not in AXIS_KINDS:
-        raise ConfigError(f"{where}: unknown axis control {kind!r}; choose from "
-                          f"{', '.join(AXIS_KINDS)}")
+    if kind not in kinds:
+        raise ConfigError(f"{where}: unknown {what} control {kind!r}; choose from "
+                          f"{', '.join(kinds)}")
     if (kind in VALUED) != bool(raw):
         need = "needs a value (kind:value)" if kind in VALUED else "takes no value"
         raise ConfigError(f"{where}: {kind} {need}")
     value = _number(raw, where) if raw else 0.0
-    if kind in ("stress", "mean_stress") and value <= 0:
-        raise ConfigError(f"{where}: {kind} must be a positive stress [Pa]")
     if kind == "rate" and value == 0:
         raise ConfigError(f"{where}: rate must be non-zero [1/s] (use fixed for no motion)")
-    if kind == "b_value" and not 0 <= value <= 1:
-        raise ConfigError(f"{where}: b_value must be in [0, 1]")
     return AxisRule(kind, value)
+
+
+def parse_shear(text: str, where: str) -> AxisRule:
+    """A shear component's control from ``kind[:value]`` (see the module docstring; a shear
+    stress may have either sign)."""
+    return _parse_rule(text, where, SHEAR_KINDS, "shear")
+
+
+def parse_axis(text: str, where: str) -> AxisRule:
+    """An axis control from ``kind[:value]`` (see the module docstring)."""
+    rule = _parse_rule(text, where, AXIS_KINDS, "axis")
+    if rule.kind in ("stress", "mean_stress") and rule.value <= 0:
+        raise ConfigError(f"{where}: {rule.kind} must be a positive stress [Pa]")
+    if rule.kind == "b_value" and not 0 <= rule.value <= 1:
+        raise ConfigError(f"{where}: b_value must be in [0, 1]")
+    return rule
 
 
 def parse_stage(text: str, previous: Stage | None, where: str) -> Stage:
@@ -343,10 +341,15 @@ def shear_rate(test: TestConfig, stages: list[Stage]) -> float:
                 if rule.kind == "rate"), default=test.strain_rate)
 
 
+def stages_shear(stages: list[Stage]) -> bool:
+    """Whether any of ``stages`` controls a shear component."""
+    return any(stage.shear is not None for stage in stages)
+
+
 def shears(test: TestConfig) -> bool:
     """Whether a test's stages control a shear component (it then runs in a sheared
     cell)."""
-    return any(stage.shear is not None for stage in stages_for(test))
+    return stages_shear(stages_for(test))
 
 
 def boundary_name(config) -> str:

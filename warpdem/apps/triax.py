@@ -42,7 +42,7 @@ from warpdem.packing import (MAX_IMPORT_OVERLAP, box_for, fitted_box, morton_ord
 from warpdem.phases import CONSOLIDATE, EXPAND, FINISHED, GENERATE, PHASE_NAMES, SHEAR
 from warpdem.porosity import interior_porosity
 from warpdem.protocol import (SHEAR_CONDITIONS, STRESS_CONDITIONS, parse_stages, peak_stress,
-                               planned_steps, shear_rate, shears, stages_for)
+                               planned_steps, shear_rate, shears, stages_for, stages_shear)
 from warpdem.recorder import Recorder
 from warpdem.parallel.domain import DecompositionError
 from warpdem.simulation import Simulation, UnstableError
@@ -203,7 +203,7 @@ class Triaxial:
         self.phase = GENERATE
         self.stages = stages_for(config.test)
         """The shear's stages (warpdem/protocol.py)."""
-        self.shears = any(stage.shear is not None for stage in self.stages)
+        self.shears = stages_shear(self.stages)
         """Whether the stages shear the cell (test.shear_strain then ends the shear)."""
         self.sim: Simulation | None = None
         self.start_time = time.perf_counter()
@@ -624,7 +624,7 @@ class Triaxial:
             raise ConfigError("continue_shear: the test has not sheared yet (call shear first)")
         first = len(self.stages)
         more = parse_stages(lines, self.stages[-1])
-        if any(stage.shear is not None for stage in more) and not self.sim.boundary.sheared:
+        if stages_shear(more) and not self.sim.boundary.sheared:
             raise ConfigError("continue_shear: shear components (xy, xz, yz) need a test that "
                               "shears its periodic cell from its first stage")
         self.stages = self.stages + more

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warpdem.analysis import pore_pressure
+from warpdem.analysis import pore_pressure, vertical_pore_pressure_ratio
 
 
 def _pyplot():
@@ -119,7 +119,7 @@ def _simple_shear_plot(plt, directory: Path, curves: dict, summary: dict, test,
     cyclic = test.mode == "cyclic_simple_shear"
     x = 0.5 * stage_progress(curves["stage"]) if cyclic else gamma
     if test.drainage == "undrained":
-        c.plot(x, 1.0 - sv / sv[0], "k-", lw=0.8)
+        c.plot(x, vertical_pore_pressure_ratio(curves), "k-", lw=0.8)
         c.axhline(0.95, color="0.6", ls="--", lw=0.8)
         c.set_ylabel("pore pressure ratio r_u [-]")
     else:

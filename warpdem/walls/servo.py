@@ -62,12 +62,12 @@ class AxisControl(enum.IntEnum):
 
 
 SERVOED = (AxisControl.STRESS, AxisControl.MEAN_STRESS, AxisControl.B_VALUE)
+"""Controls moved by the stress servo."""
 SHEAR_EDGE = (1, 2, 2)
 """The axis of the edge each shear component's tilt leans over (xy: y, xz and yz: z)."""
 SHEAR_STATE = ("tilt", "shear_goal", "shear_target", "shear_current", "shear_ramp",
                "shear_previous")
 """The shear components' arrays a checkpoint keeps."""
-"""Controls moved by the stress servo."""
 
 # the members ``advance`` compares with at every step, as module names (an enum member's
 # lookup through its class is slower: docs/performance.md "Host work")
@@ -120,8 +120,6 @@ class WallServo:
         """Time constants of the shear rate ramps [steps]; 0 = no ramp."""
         self.shear_previous = np.zeros(3)
         """The STRESS components' last strain increments [-]."""
-        self.previous_lengths = self.lengths.tolist()
-        """The lengths before the last ``advance`` [m] (the shear strains it left)."""
 
     @property
     def lengths(self) -> np.ndarray:
@@ -211,12 +209,13 @@ class WallServo:
         if control != AxisControl.STRAIN_RATE:
             self.shear_current[component] = 0.0
 
-    def advance_shear(self, shear_stress, stiffness: float, dt: float) -> None:
+    def advance_shear(self, shear_stress, stiffness: float, before: np.ndarray,
+                      dt: float) -> None:
         """Move the tilts by one step (after ``advance``: they follow the new lengths) from
-        this step's shear stresses tau (xy, xz, yz) [Pa] and the servo gain ``stiffness``
-        [Pa]."""
+        this step's shear stresses tau (xy, xz, yz) [Pa], the servo gain ``stiffness`` [Pa]
+        and the lengths ``before`` that step's ``advance`` [m] (the strains the tilts hold)."""
         # (Python floats, as ``advance``)
-        before, after = self.previous_lengths, self.lengths.tolist()
+        before, after = before.tolist(), self.lengths.tolist()
         tilt = self.tilt.tolist()
         gamma = [tilt[c] / before[SHEAR_EDGE[c]] for c in range(3)]
         for c, mode in enumerate(self.shear_control):
@@ -258,7 +257,6 @@ class WallServo:
         used.)"""
         lower, upper = self.lower.tolist(), self.upper.tolist()
         lx, ly, lz = lengths = [upper[0] - lower[0], upper[1] - lower[1], upper[2] - lower[2]]
-        self.previous_lengths = lengths
         areas = face_areas(lx, ly, lz)
         force = wall_force.tolist()
         stiffness = wall_stiffness.tolist()
