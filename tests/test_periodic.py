@@ -63,6 +63,12 @@ def test_the_same_pair_across_a_face_and_inside_the_cell_evolves_alike():
         sim.step(40)
     assert across.owned("position")[1, 1] > L / 2  # b went through the y face
     assert across.particles.host("image")[1, 1] == -1  # and was re-wrapped at the rebuild
+    assert_same_pair(inside, across)
+
+
+def assert_same_pair(inside, across) -> None:
+    """The pair of ``inside`` and that of ``across`` carry the same forces and shear history
+    (non-zero) to 1e-9, the rounding of positions offset by a cell edge."""
     fa, fb = inside.owned("force"), across.owned("force")
     assert np.linalg.norm(fa[0]) > 0
     assert np.allclose(fa, fb, rtol=1e-9, atol=1e-9 * np.abs(fa).max())

@@ -9,7 +9,7 @@ import pytest
 
 from helpers import scene
 from test_periodic import CELL as ORTHOGONAL_CELL
-from test_periodic import L, R, kn
+from test_periodic import L, R, assert_same_pair, kn
 from warpdem.analysis import simple_shear_values
 from warpdem.cell import CellFrame, flipped_tilt
 from warpdem.config import load_config
@@ -97,13 +97,7 @@ def test_the_same_pair_across_a_tilted_face_and_inside_the_cell_evolves_alike():
         sim.rebuild()
         sim.step(40)
     assert across.walls.tilt[1] > 0.3 * L
-    fa, fb = inside.owned("force"), across.owned("force")
-    assert np.linalg.norm(fa[0]) > 0
-    assert np.allclose(fa, fb, rtol=1e-9, atol=1e-9 * np.abs(fa).max())
-    ha = inside.neighbor.history("shear")[0, 0]
-    hb = across.neighbor.history("shear")[0, 0]
-    assert np.linalg.norm(ha) > 0
-    assert np.allclose(ha, hb, rtol=1e-9, atol=1e-9 * np.linalg.norm(ha))
+    assert_same_pair(inside, across)
 
 
 def tilted_lattice(seed: int, tilt):
