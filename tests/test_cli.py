@@ -78,7 +78,7 @@ def test_bench_prints_one_json_line():
 
 def test_unstable_run_stops_with_step_and_phase_and_keeps_records(tmp_path):
     """Stop a run whose kinetic energy blows up (a dynamic shear at 1e5 /s) with exit 3, keep
-    the series."""
+    the series, and write the status and no values into summary.json."""
     out = tmp_path / "out"
     result = run_cli("triax", "--preset", "tiny", "--output-dir", str(out),
                      "--set", "test.allow_dynamic=true", "--set", "test.strain_rate=1e5")
@@ -86,7 +86,8 @@ def test_unstable_run_stops_with_step_and_phase_and_keeps_records(tmp_path):
     assert "unstable run" in result.stderr and "phase shear" in result.stderr
     assert "at step" in result.stderr
     assert (out / "results.h5").exists() and (out / "curves.csv").exists()
-    assert not (out / "summary.json").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "unstable" and "peak_friction_angle_deg" not in summary
 
 
 def test_bench_profile_and_bad_packing(tmp_path):

@@ -166,14 +166,23 @@ def test_sigterm_to_one_rank_and_ctrl_c(tmp_path):
 
 
 def test_unstable_on_two_ranks_is_one_line(tmp_path):
-    """A dynamic shear that blows up on two ranks exits 3 with one line and keeps its rows."""
+    """A dynamic shear that blows up on two ranks exits 3 with one line, keeps its rows and
+    writes its status and error into summary.json (docs/results.md "How a run ends"); the
+    same command again is refused without --overwrite."""
     out = tmp_path / "out"
-    result = run_cli("triax", "--preset", "tiny", "--set", "test.allow_dynamic=true", "--set",
-                     "test.strain_rate=1e5", "--output-dir", str(out), ranks=2)
+    command = ["triax", "--preset", "tiny", "--set", "test.allow_dynamic=true", "--set",
+               "test.strain_rate=1e5", "--output-dir", str(out)]
+    result = run_cli(*command, ranks=2)
     lines = [line for line in result.stderr.splitlines() if not line.startswith("[")]
     assert result.returncode == 3 and len(lines) == 1, result.stderr[-2000:]
     assert lines[0].startswith("warpdem: error: unstable run: kinetic energy blew up")
     assert (out / "results.h5").is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    with h5py.File(out / "results.h5", "r") as f:
+        rows = len(f["series/step"])
+    assert summary["status"] == "unstable"
+    assert lines[0].endswith(f"{summary['error']}; keeping the {rows} recorded rows")
+    one_error_line(run_cli(*command), "--overwrite")
 
 
 @pytest.mark.parametrize("field, value, fragment", [

@@ -18,7 +18,6 @@ from warpdem.device import init_warp
 log = logging.getLogger("warpdem")
 
 EXIT_INPUT = 2
-EXIT_UNSTABLE = 3
 
 
 def _comm():
@@ -262,41 +261,21 @@ def _start(config, comm, out: Path, checkpoint: dict | None):
 def _run_accepted(test, resumed: bool, config_text: str, attrs: dict) -> int:
     """The run of an accepted test into its directory (collective): exit 0, 3 (unstable,
     records kept) or 128 + a signal (stopped, checkpoint written)."""
-    from warpdem import stop
-    from warpdem.apps.triax import FAILURES, TestFailure, print_table
-    from warpdem.io import outdir, results
+    from warpdem.apps.triax import print_table, run_test
     from warpdem.io.checkpoint import Checkpointer
 
-    comm, out, config = test.comm, test.output_dir, test.config
-    if not resumed:
-        outdir.rank0_writes(comm, lambda: results.write_config(out, config_text))
-    test.checkpoints = Checkpointer(out, comm, config.output.checkpoint_interval,
-                                    config_text, attrs)
-    code, summary, failure = 0, None, None
-    try:
-        summary = test.run(resume=resumed)
-        test.checkpoints.write(test)
-    except FAILURES as error:
-        failure, code = TestFailure.of(error).line, EXIT_UNSTABLE
-    except stop.Interrupted as interrupted:
-        code = interrupted.exit_code
-        step = test.sim.step_count
-        if test.phase > 0:
-            test.checkpoints.write(test)
-            failure = (f"stopped at step {step} by {interrupted}; resume with --resume {out}")
-        else:
-            failure = f"stopped at step {step} by {interrupted}, before anything to resume"
-    results.write_outputs(test, out, summary, attrs)
-    if comm.rank == 0:
-        if failure is not None:
-            rows = len(test.recorder.rows.get("step", []))
-            kept = "" if code != EXIT_UNSTABLE else f"; keeping the {rows} recorded rows"
-            print(f"warpdem: {'error: ' if code == EXIT_UNSTABLE else ''}{failure}{kept}",
-                  file=sys.stderr)
-        if summary is not None:
-            print_table(summary)
+    out, config = test.output_dir, test.config
+    checkpoints = Checkpointer(out, test.comm, config.output.checkpoint_interval, config_text,
+                               attrs)
+    outcome = run_test(test, out, lambda: test.run(resume=resumed), config_text, attrs,
+                       checkpoints)
+    if test.comm.rank == 0:
+        if outcome.line is not None:
+            print(f"warpdem: {outcome.line}", file=sys.stderr)
+        if outcome.code == 0:
+            print_table(outcome.summary)
             print(f"results in {out}/")
-    return code
+    return outcome.code
 
 
 def _sweep(args, comm) -> int:
@@ -362,6 +341,7 @@ def _own_study(comm, out: Path, args, device: str, body, rows_of, reuse_check=No
 def _study_failures(comm, rows: list[dict]) -> int:
     """Print one line per failed test of a study (rank 0); exit 3 when there is one."""
     from warpdem.apps.sweep import failures
+    from warpdem.apps.triax import EXIT_UNSTABLE
 
     lines = failures(rows)
     if comm.rank == 0:

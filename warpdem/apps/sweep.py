@@ -20,6 +20,7 @@ import json
 import logging
 import math
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -155,40 +156,53 @@ class TestRunner:
         self.preparations = 0
 
     def run(self, config, directory: Path) -> dict:
-        """Run one test into ``directory`` (collective); returns its summary. A test that
-        fails (unstable, or a preparation that does not reach its goal) keeps its records
-        and returns a summary with ``status`` 'unstable' or 'preparation failed' and the
-        ``error`` line, so the study goes on with the other tests."""
-        from warpdem.apps.triax import FAILURES, TestFailure, Triaxial
+        """Run one test into ``directory`` (collective; apps/triax.py ``run_test``); returns
+        its summary. A test that fails (unstable, or a preparation that does not reach its
+        goal) keeps its records and returns a summary with ``status`` 'unstable' or
+        'preparation failed' and the ``error`` line, so the study goes on with the other
+        tests; the other tests of a sample that failed to prepare fail with it."""
+        from warpdem.apps.triax import TestFailure, Triaxial, run_test
         from warpdem.io import results
 
         key = preparation_key(config)
         text = config_to_toml(config)
-        attrs = results.run_attrs(text, self.comm.size)
-        triax = None
-        try:
-            if key not in self.prepared:
-                triax = Triaxial(config, self.comm)  # a failed preparation's records are kept
-                triax.prepare()
-                self.prepared[key] = triax.state()
-                self.preparations += 1
-                log.info("sweep: sample prepared for %s (reused by tests with the same "
-                         "preparation)", directory.name)
-            elif isinstance(self.prepared[key], TestFailure):
-                raise self.prepared[key]
-            triax = Triaxial.from_state(config, self.comm, directory, self.prepared[key])
-            triax.sim.set_material(config.material)
-            triax.shear()
-            summary = triax.summary()
-        except FAILURES as error:
-            error = TestFailure.of(error)
-            self.prepared.setdefault(key, error)  # the other tests of this sample fail too
-            summary = {"status": error.status, "error": error.message}
-            if triax is None:
-                triax = Triaxial(config, self.comm, directory)
-        outdir.rank0_writes(self.comm, lambda: results.write_config(directory, text))
-        results.write_outputs(triax, directory, summary, attrs)
-        return summary
+        prepared = self.prepared.get(key)
+        if prepared is None:
+            # the first test of a sample shears it where it was prepared: the same bits as
+            # a restored copy (a resume is bit-identical); the preparation writes no frames
+            test = Triaxial(config, self.comm)
+            body = partial(self._prepare_and_shear, test, key, directory)
+        elif isinstance(prepared, Exception):
+            test = Triaxial(config, self.comm, directory)
+            body = partial(_raise, prepared)
+        else:
+            test = Triaxial.from_state(config, self.comm, directory, prepared)
+            test.sim.set_material(config.material)
+            body = partial(_shear, test)
+        outcome = run_test(test, directory, body, text,
+                           results.run_attrs(text, self.comm.size))
+        if outcome.code:
+            self.prepared.setdefault(key, TestFailure(outcome.summary["status"],
+                                                      outcome.summary["error"]))
+        return outcome.summary
+
+    def _prepare_and_shear(self, test, key: str, directory: Path) -> dict:
+        test.prepare()
+        self.prepared[key] = test.state()
+        self.preparations += 1
+        log.info("sweep: sample prepared for %s (reused by tests with the same "
+                 "preparation)", directory.name)
+        test.output_dir = directory
+        return _shear(test)
+
+
+def _shear(test) -> dict:
+    test.shear()
+    return test.summary()
+
+
+def _raise(error: Exception):
+    raise error
 
 
 IDLE_POLL_S = 0.05

@@ -171,6 +171,57 @@ class TestFailure(Exception):
 FAILURES = (UnstableError, PhaseBudgetError, DecompositionError, TestFailure)
 """What ends a test without its values (exit 3, records kept)."""
 
+EXIT_UNSTABLE = 3
+"""The exit code of a test that ended without its values (FAILURES)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Outcome:
+    """How a test run ended: ``code`` 0 (finished), EXIT_UNSTABLE (failed, records kept) or
+    128 + a signal (stopped); ``summary`` what summary.json got (None when stopped);
+    ``line`` the one line a CLI prints for it (None when finished)."""
+
+    code: int
+    summary: dict | None
+    line: str | None
+
+
+def run_test(test, out, body, config_text: str, attrs: dict, checkpoints=None) -> Outcome:
+    """Run ``body()`` (the test's work; returns its summary) into ``out``: the one run policy
+    of triax, sweep and calibrate (collective; docs/results.md "How a run ends"). config.toml is
+    written first; results.h5 and curves.csv always, whatever the end. A test that fails
+    (FAILURES) keeps its records and writes a summary.json of its ``status`` and ``error``.
+    A test stopped by a signal writes no summary.json; with ``checkpoints`` (a Checkpointer)
+    it writes the checkpoint to resume from, once it has begun (phase > 0); without, the stop
+    is raised on once the records are written (a study's test reruns whole)."""
+    from warpdem.io import outdir, results
+
+    outdir.rank0_writes(test.comm, lambda: results.write_config(out, config_text))
+    test.checkpoints = checkpoints
+    try:
+        summary = body()
+        if checkpoints is not None:
+            checkpoints.write(test)
+        outcome = Outcome(0, summary, None)
+    except FAILURES as error:
+        failure = TestFailure.of(error)
+        rows = len(test.recorder.rows.get("step", []))
+        outcome = Outcome(EXIT_UNSTABLE, {"status": failure.status, "error": failure.message},
+                          f"error: {failure.line}; keeping the {rows} recorded rows")
+    except stop.Interrupted as interrupted:
+        if checkpoints is None:
+            results.write_outputs(test, out, None, attrs)
+            raise
+        step = test.sim.step_count
+        if test.phase > 0:
+            checkpoints.write(test)
+            line = f"stopped at step {step} by {interrupted}; resume with --resume {out}"
+        else:
+            line = f"stopped at step {step} by {interrupted}, before anything to resume"
+        outcome = Outcome(interrupted.exit_code, None, line)
+    results.write_outputs(test, out, outcome.summary, attrs)
+    return outcome
+
 
 def preparation_material(material: MaterialConfig, friction_deg: float) -> MaterialConfig:
     """The material of expansion and consolidation: friction ``friction_deg``, the rolling
