@@ -54,7 +54,7 @@ CASES = {
     "quick-compression": ["--preset", "quick"],
 }
 """Case name -> triax settings."""
-TIMED = {"wall_time_s", "particle_steps_per_second"}
+TIMED = {"wall_time_s", "network_seconds", "particle_steps_per_second"}
 """Summary keys that measure the machine, not the result."""
 
 

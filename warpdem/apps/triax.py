@@ -247,7 +247,8 @@ class Triaxial:
         self.next_frame = 0
         self.loop: dict = {}
         self.checkpoints = None
-        self.timing = {"wall_time_s": 0.0, "shear_steps": 0, "shear_seconds": 0.0}
+        self.timing = {"wall_time_s": 0.0, "shear_steps": 0, "shear_seconds": 0.0,
+                       "network_seconds": 0.0}
         """Totals of the earlier segments of this run (restored from its checkpoint)."""
         self._shear_from: tuple[int, float] | None = None
         self.recorder = Recorder()
@@ -353,7 +354,11 @@ class Triaxial:
         collective), NaN on the others (docs/triaxial.md "Fabric and networks")."""
         if not take:
             return missing_row()
-        return network(self.sim)
+        start = time.perf_counter()
+        row = network(self.sim)
+        self.timing["network_seconds"] = (self.timing.get("network_seconds", 0.0)
+                                          + time.perf_counter() - start)
+        return row
 
     def _check_sanity(self, d: dict, volume: float) -> None:
         sim = self.sim
@@ -728,7 +733,9 @@ class Triaxial:
             seconds = now - self._shear_from[1]
         return {"wall_time_s": self.timing["wall_time_s"] + now - self.start_time,
                 "shear_steps": self.timing["shear_steps"] + steps,
-                "shear_seconds": self.timing["shear_seconds"] + seconds}
+                "shear_seconds": self.timing["shear_seconds"] + seconds,
+                # a checkpoint written before the network timer has none
+                "network_seconds": self.timing.get("network_seconds", 0.0)}
 
     def summary(self) -> dict:
         c = self.config
@@ -759,7 +766,8 @@ class Triaxial:
             "stages_completed": self.info.get("stages_completed"),
             "stages": len(self.stages), "particles": n, "ranks": self.comm.size,
             "steps": sim.step_count,
-            "wall_time_s": wall_time, "porosity_initial": self.info["porosity_initial"],
+            "wall_time_s": wall_time, "network_seconds": totals["network_seconds"],
+            "porosity_initial": self.info["porosity_initial"],
             "porosity_interior": self.info["porosity_interior"],
             "stress_initial": self.info.get("stress_initial"),
             "contact_stress_initial": self.info.get("contact_stress_initial"),
