@@ -10,14 +10,10 @@ Resumable: a sweep run again with the same settings skips the tests whose summar
 exists, so running this again after an interruption continues where it stopped.
 """
 
-import argparse
-import csv
 import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from study_runs import ROOT, RUNS, arguments, sweep_and_analyze, write_table
 
 COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
           "--set", "test.mode='cyclic_simple_shear'", "--set", "test.drainage='undrained'",
@@ -39,25 +35,14 @@ SAMPLES = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(ROOT / "runs" / "liquefaction"))
-    parser.add_argument("--ranks", type=int, default=1)
-    args = parser.parse_args()
+    args = arguments(__doc__.splitlines()[0], "liquefaction")
     out = Path(args.out)
     rows, cycles = [], []
     for sample, (settings, ratios) in SAMPLES.items():
-        directory = out / sample
-        command = [sys.executable, "-m", "warpdem", "sweep", *COMMON, *settings, "--vary",
-                   f"test.cyclic_stress_ratio={ratios}", "--output-dir", str(directory)]
-        if args.ranks > 1:
-            command = [str(Path(sys.executable).with_name("mpirun")), "-n", str(args.ranks),
-                       *command]
-        print(" ".join(command), flush=True)
-        subprocess.run(command, check=True, cwd=ROOT)
-        for test in sorted(directory.glob("test.cyclic_stress_ratio=*")):
-            # the values from the recorded series with this version's analysis
-            subprocess.run([sys.executable, "-m", "warpdem", "analyze", str(test)], check=True,
-                           cwd=ROOT, stdout=subprocess.DEVNULL)
+        tests = sweep_and_analyze([*COMMON, *settings, "--vary",
+                                   f"test.cyclic_stress_ratio={ratios}"], out / sample,
+                                  args.ranks, "test.cyclic_stress_ratio=*")
+        for test in tests:
             summary = json.loads((test / "summary.json").read_text())
             ratio = float(test.name.split("=")[1])
             rows.append({
@@ -76,13 +61,9 @@ def main() -> None:
                                "double_amplitude_strain": row["double_amplitude_strain"],
                                "secant_shear_modulus": row.get("secant_shear_modulus"),
                                "damping_ratio": row.get("damping_ratio")})
-    for name, table in (("liquefaction.csv", rows), ("liquefaction_cycles.csv", cycles)):
-        with open(ROOT / "docs" / "runs" / name, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(table[0]))
-            writer.writeheader()
-            writer.writerows(table)
-        print(f"wrote docs/runs/{name}")
-    plot(rows, cycles, ROOT / "docs" / "runs" / "liquefaction.png")
+    write_table("liquefaction.csv", rows)
+    write_table("liquefaction_cycles.csv", cycles)
+    plot(rows, cycles, RUNS / "liquefaction.png")
 
 
 def plot(rows: list, cycles: list, path: Path) -> None:

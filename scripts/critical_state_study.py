@@ -1,0 +1,140 @@
+"""The critical state at the paper's conditions (docs/validation.md "Critical state at the
+paper's conditions"): a dense and a loose 10,000-sphere periodic cell of the paper's Table 1
+parameters, each prepared at 100, 300 and 500 kPa and sheared in drained triaxial compression
+at 68.9 /s to 50 % axial strain with ``warpdem sweep``; writes each test's end-of-shear values
+and the critical-state test's window changes to docs/runs/critical_state_paper.csv, the
+critical state line through every test that reached it to docs/runs/critical_state_paper.json
+and the curves to docs/runs/critical_state_paper.png.
+
+    .venv/bin/python scripts/critical_state_study.py [--out runs/critical_state] [--ranks 1]
+
+Resumable: a sweep run again with the same settings skips the tests whose summary.json
+exists, so running this again after an interruption continues where it stopped.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from study_runs import RUNS, arguments, sweep_and_analyze, write_table
+
+from warpdem.analysis import shear_curves
+from warpdem.critical import CRITICAL_WINDOW, critical_state_line, state_parameter
+from warpdem.io.results import read_results
+
+COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
+          "--set", "material.generation_friction_angle_deg=45.0",
+          "--set", "material.generation_rolling_stiffness=0.3",
+          "--set", "test.axial_strain=0.5",
+          "--vary", "test.confining_pressure=100e3,300e3,500e3"]
+"""The paper preset (Table 1, 68.9 /s) in a periodic cell, the aimed-porosity recipe of
+docs/triaxial.md "Aiming at a porosity" (45 deg and alpha_r 0.3 while the radii grow), to 50 %
+axial strain."""
+
+SAMPLES = {"dense": 0.39, "loose": 0.43}
+"""prepare.target_porosity of each sample."""
+
+
+def window_changes(curves: dict) -> dict:
+    """The changes across the last CRITICAL_WINDOW of axial strain of q/p', p' (relative) and
+    e (absolute), from least-squares lines, as warpdem/critical.py tests them."""
+    strain = np.abs(curves["axial_strain"])
+    rows = strain >= strain[-1] - CRITICAL_WINDOW
+    x = strain[rows]
+    p = curves["mean_stress"][rows]
+    eta = curves["deviator_stress"][rows] / p
+    n = curves["porosity"][rows]
+    e = n / (1.0 - n)
+
+    def change(y):
+        return float(np.polyfit(x, y, 1)[0] * (x[-1] - x[0]))
+
+    return {"eta_mean_last_window": float(eta.mean()),
+            "eta_change": change(eta) / float(eta.mean()),
+            "mean_stress_change": change(p) / float(p.mean()),
+            "void_ratio_change": change(e)}
+
+
+def main() -> None:
+    args = arguments(__doc__.splitlines()[0], "critical_state")
+    out = Path(args.out)
+    rows, curves_of = [], {}
+    for sample, goal in SAMPLES.items():
+        tests = sweep_and_analyze([*COMMON, "--vary", f"prepare.target_porosity={goal}"],
+                                  out / sample, args.ranks, "prepare.target_porosity=*")
+        for test in tests:
+            summary = json.loads((test / "summary.json").read_text())
+            curves = shear_curves(read_results(test / "results.h5")[0])
+            n_0 = summary["porosity_initial"]
+            row = {"sample": sample, "confining_kpa": round(summary["confining_pressure"] / 1e3),
+                   "porosity_initial": round(n_0, 4),
+                   "void_ratio_initial": round(n_0 / (1.0 - n_0), 4),
+                   "coordination_initial": round(summary["coordination_number_initial"], 2),
+                   "axial_strain_end": round(float(abs(curves["axial_strain"][-1])), 3),
+                   "peak_friction_angle_deg": round(summary["peak_friction_angle_deg"], 2),
+                   "dilatancy_angle_deg": round(summary["dilatancy_angle_deg"], 2)}
+            row |= {k: round(v, 4) for k, v in window_changes(curves).items()}
+            row |= {"reached": summary["critical_state_reached"],
+                    "critical_stress_ratio": summary["critical_stress_ratio"],
+                    "critical_mean_stress_kpa": (summary["critical_mean_stress"] / 1e3
+                                                 if summary["critical_mean_stress"] else None),
+                    "critical_void_ratio": summary["critical_void_ratio"]}
+            rows.append(row)
+            curves_of[(sample, row["confining_kpa"])] = curves
+    reached = [r for r in rows if r["reached"]]
+    line = critical_state_line([r["critical_mean_stress_kpa"] * 1e3 for r in reached],
+                               [r["critical_void_ratio"] for r in reached])
+    ratios = [r["critical_stress_ratio"] for r in reached]
+    for row in rows:
+        psi = state_parameter(row["void_ratio_initial"], row["confining_kpa"] * 1e3, line)
+        row["state_parameter"] = None if psi is None else round(psi, 4)
+        for key in ("critical_stress_ratio", "critical_mean_stress_kpa", "critical_void_ratio"):
+            if row[key] is not None:
+                row[key] = round(row[key], 4)
+    write_table("critical_state_paper.csv", rows)
+    result = {"tests_at_critical_state": len(reached),
+              "critical_stress_ratio": float(np.mean(ratios)) if ratios else None,
+              "critical_stress_ratio_spread": float(np.ptp(ratios)) if ratios else None,
+              "critical_friction_angle_deg": (
+                  math.degrees(math.asin(3 * np.mean(ratios) / (6 + np.mean(ratios))))
+                  if ratios else None)} | line
+    (RUNS / "critical_state_paper.json").write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    plot(curves_of, line)
+
+
+def plot(curves_of: dict, line: dict) -> None:
+    """q/p' and e against axial strain, and e against p' with the critical state line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    colors = {100: "tab:blue", 300: "tab:orange", 500: "tab:green"}
+    for (sample, kpa), c in sorted(curves_of.items()):
+        style = "-" if sample == "dense" else "--"
+        strain = np.abs(c["axial_strain"])
+        e = c["porosity"] / (1.0 - c["porosity"])
+        label = f"{sample} {kpa} kPa"
+        axes[0].plot(strain, c["deviator_stress"] / c["mean_stress"], style,
+                     color=colors[kpa], label=label, lw=1)
+        axes[1].plot(strain, e, style, color=colors[kpa], label=label, lw=1)
+        axes[2].semilogx(c["mean_stress"] / 1e3, e, style, color=colors[kpa], label=label,
+                         lw=1)
+        axes[2].plot(c["mean_stress"][-1] / 1e3, e[-1], "o", color=colors[kpa])
+    if line["e_gamma"] is not None:
+        p = np.geomspace(80, 1200, 20)
+        axes[2].semilogx(p, line["e_gamma"] - line["lambda"] * np.log(p), "k:",
+                         label="critical state line")
+    axes[0].set(xlabel="axial strain", ylabel="q / p'")
+    axes[1].set(xlabel="axial strain", ylabel="void ratio e")
+    axes[2].set(xlabel="p' [kPa]", ylabel="void ratio e")
+    axes[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(RUNS / "critical_state_paper.png", dpi=110)
+
+
+if __name__ == "__main__":
+    main()
