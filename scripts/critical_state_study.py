@@ -26,14 +26,14 @@ from warpdem.io.results import read_results
 COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
           "--set", "material.generation_friction_angle_deg=45.0",
           "--set", "material.generation_rolling_stiffness=0.3",
-          "--set", "test.axial_strain=0.5",
-          "--vary", "test.confining_pressure=100e3,300e3,500e3"]
+          "--set", "test.axial_strain=0.5"]
 """The paper preset (Table 1, 68.9 /s) in a periodic cell, the aimed-porosity recipe of
 docs/triaxial.md "Aiming at a porosity" (45 deg and alpha_r 0.3 while the radii grow), to 50 %
 axial strain."""
 
 SAMPLES = {"dense": 0.39, "loose": 0.43}
 """prepare.target_porosity of each sample."""
+PRESSURES = "test.confining_pressure=100e3,300e3,500e3"
 
 
 def window_changes(curves: dict) -> dict:
@@ -61,8 +61,9 @@ def main() -> None:
     out = Path(args.out)
     rows, curves_of = [], {}
     for sample, goal in SAMPLES.items():
-        tests = sweep_and_analyze([*COMMON, "--vary", f"prepare.target_porosity={goal}"],
-                                  out / sample, args.ranks, "prepare.target_porosity=*")
+        tests = sweep_and_analyze([*COMMON, "--vary", f"prepare.target_porosity={goal}",
+                                   "--vary", PRESSURES], out / sample, args.ranks,
+                                  "prepare.target_porosity=*")
         for test in tests:
             summary = json.loads((test / "summary.json").read_text())
             curves = shear_curves(read_results(test / "results.h5")[0])
