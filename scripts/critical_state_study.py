@@ -1,10 +1,10 @@
 """The critical state at the paper's conditions (docs/validation.md "Critical state at the
-paper's conditions"): a dense and a loose 10,000-sphere periodic cell of the paper's Table 1
-parameters, each prepared at 100, 300 and 500 kPa and sheared in drained triaxial compression
-at 68.9 /s to 50 % axial strain with ``warpdem sweep``; writes each test's end-of-shear values
-and the critical-state test's window changes to docs/runs/critical_state_paper.csv, the
-critical state line through every test that reached it to docs/runs/critical_state_paper.json
-and the curves to docs/runs/critical_state_paper.png.
+paper's conditions"): a dense, a loose and a loosest 10,000-sphere periodic cell of the paper's
+Table 1 parameters, each prepared at 100, 300 and 500 kPa and sheared in drained triaxial
+compression at 68.9 /s to 40-50 % axial strain with ``warpdem sweep``; writes each test's
+end-of-shear values and the critical-state test's window changes to
+docs/runs/critical_state_paper.csv, the critical state line through every test that reached it
+to docs/runs/critical_state_paper.json and the curves to docs/runs/critical_state_paper.png.
 
     .venv/bin/python scripts/critical_state_study.py [--out runs/critical_state] [--ranks 1]
 
@@ -25,14 +25,19 @@ from warpdem.io.results import read_results
 
 COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
           "--set", "material.generation_friction_angle_deg=45.0",
-          "--set", "material.generation_rolling_stiffness=0.3",
-          "--set", "test.axial_strain=0.5"]
-"""The paper preset (Table 1, 68.9 /s) in a periodic cell, the aimed-porosity recipe of
-docs/triaxial.md "Aiming at a porosity" (45 deg and alpha_r 0.3 while the radii grow), to 50 %
-axial strain."""
+          "--set", "material.generation_rolling_stiffness=0.3"]
+"""The paper preset (Table 1, 68.9 /s) in a periodic cell, grown with 45 deg and alpha_r 0.3
+(docs/triaxial.md "Aiming at a porosity")."""
 
-SAMPLES = {"dense": 0.39, "loose": 0.43}
-"""prepare.target_porosity of each sample."""
+SAMPLES = {
+    # grown to 10 kPa, consolidated and densified to the goal
+    "dense": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.39"],
+    "loose": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.43"],
+    # grown slowly straight to sigma_r: the loosest the recipe gives (0.45 is met at once)
+    "loosest": ["--set", "prepare.max_multiplier=1.0005", "--set", "prepare.expand_stress=0.0",
+                "--set", "test.axial_strain=0.4", "--vary", "prepare.target_porosity=0.45"],
+}
+"""Each sample's settings: its preparation goal and its axial strain."""
 PRESSURES = "test.confining_pressure=100e3,300e3,500e3"
 
 
@@ -60,10 +65,9 @@ def main() -> None:
     args = arguments(__doc__.splitlines()[0], "critical_state")
     out = Path(args.out)
     rows, curves_of = [], {}
-    for sample, goal in SAMPLES.items():
-        tests = sweep_and_analyze([*COMMON, "--vary", f"prepare.target_porosity={goal}",
-                                   "--vary", PRESSURES], out / sample, args.ranks,
-                                  "prepare.target_porosity=*")
+    for sample, settings in SAMPLES.items():
+        tests = sweep_and_analyze([*COMMON, *settings, "--vary", PRESSURES], out / sample,
+                                  args.ranks, "prepare.target_porosity=*")
         for test in tests:
             summary = json.loads((test / "summary.json").read_text())
             curves = shear_curves(read_results(test / "results.h5")[0])
@@ -115,7 +119,7 @@ def plot(curves_of: dict, line: dict) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     colors = {100: "tab:blue", 300: "tab:orange", 500: "tab:green"}
     for (sample, kpa), c in sorted(curves_of.items()):
-        style = "-" if sample == "dense" else "--"
+        style = {"dense": "-", "loose": "--", "loosest": ":"}[sample]
         strain = np.abs(c["axial_strain"])
         e = c["porosity"] / (1.0 - c["porosity"])
         label = f"{sample} {kpa} kPa"
@@ -127,8 +131,8 @@ def plot(curves_of: dict, line: dict) -> None:
         axes[2].plot(c["mean_stress"][-1] / 1e3, e[-1], "o", color=colors[kpa])
     if line["e_gamma"] is not None:
         p = np.geomspace(80, 1200, 20)
-        axes[2].semilogx(p, line["e_gamma"] - line["lambda"] * np.log(p), "k:",
-                         label="critical state line")
+        axes[2].semilogx(p, line["e_gamma"] - line["lambda"] * np.log(p), "k-", lw=2,
+                         alpha=0.4, label="critical state line")
     axes[0].set(xlabel="axial strain", ylabel="q / p'")
     axes[1].set(xlabel="axial strain", ylabel="void ratio e")
     axes[2].set(xlabel="p' [kPa]", ylabel="void ratio e")
