@@ -1,10 +1,11 @@
 """The critical state at the paper's conditions (docs/validation.md "Critical state at the
-paper's conditions"): a dense, a loose and a loosest 10,000-sphere periodic cell of the paper's
-Table 1 parameters, each prepared at 100, 300 and 500 kPa and sheared in drained triaxial
-compression at 68.9 /s to 40-50 % axial strain with ``warpdem sweep``; writes each test's
-end-of-shear values and the critical-state test's window changes to
-docs/runs/critical_state_paper.csv, the critical state line through every test that reached it
-to docs/runs/critical_state_paper.json and the curves to docs/runs/critical_state_paper.png.
+paper's conditions"): a dense, a medium and a loose 10,000-sphere periodic cell of the paper's
+Table 1 parameters, prepared at 100, 300 and 500 kPa (the medium one at 100 and 300) and
+sheared in drained triaxial compression at 68.9 /s to 40-50 % axial strain with ``warpdem
+sweep``; writes each test's end-of-shear values and the critical-state test's window changes
+to docs/runs/critical_state_paper.csv, the critical state line through every test that
+reached it to docs/runs/critical_state_paper.json and the curves to
+docs/runs/critical_state_paper.png.
 
     .venv/bin/python scripts/critical_state_study.py [--out runs/critical_state] [--ranks 1]
 
@@ -29,16 +30,21 @@ COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
 """The paper preset (Table 1, 68.9 /s) in a periodic cell, grown with 45 deg and alpha_r 0.3
 (docs/triaxial.md "Aiming at a porosity")."""
 
+PRESSURES = ["--vary", "test.confining_pressure=100e3,300e3,500e3"]
+
 SAMPLES = {
     # grown to 10 kPa, consolidated and densified to the goal
-    "dense": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.39"],
-    "loose": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.43"],
+    "dense": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.39",
+              *PRESSURES],
+    # denser than critical, as it turned out (it dilates): run at two pressures only
+    "medium": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.43",
+               "--vary", "test.confining_pressure=100e3,300e3"],
     # grown slowly straight to sigma_r: the loosest the recipe gives (0.45 is met at once)
-    "loosest": ["--set", "prepare.max_multiplier=1.0005", "--set", "prepare.expand_stress=0.0",
-                "--set", "test.axial_strain=0.4", "--vary", "prepare.target_porosity=0.45"],
+    "loose": ["--set", "prepare.max_multiplier=1.0005", "--set", "prepare.expand_stress=0.0",
+              "--set", "test.axial_strain=0.4", "--vary", "prepare.target_porosity=0.45",
+              *PRESSURES],
 }
-"""Each sample's settings: its preparation goal and its axial strain."""
-PRESSURES = "test.confining_pressure=100e3,300e3,500e3"
+"""Each sample's settings: its preparation goal, its axial strain and its pressures."""
 
 
 def window_changes(curves: dict) -> dict:
@@ -66,8 +72,8 @@ def main() -> None:
     out = Path(args.out)
     rows, curves_of = [], {}
     for sample, settings in SAMPLES.items():
-        tests = sweep_and_analyze([*COMMON, *settings, "--vary", PRESSURES], out / sample,
-                                  args.ranks, "prepare.target_porosity=*")
+        tests = sweep_and_analyze([*COMMON, *settings], out / sample, args.ranks,
+                                  "prepare.target_porosity=*")
         for test in tests:
             summary = json.loads((test / "summary.json").read_text())
             curves = shear_curves(read_results(test / "results.h5")[0])
@@ -119,7 +125,7 @@ def plot(curves_of: dict, line: dict) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     colors = {100: "tab:blue", 300: "tab:orange", 500: "tab:green"}
     for (sample, kpa), c in sorted(curves_of.items()):
-        style = {"dense": "-", "loose": "--", "loosest": ":"}[sample]
+        style = {"dense": "-", "medium": "--", "loose": ":"}[sample]
         strain = np.abs(c["axial_strain"])
         e = c["porosity"] / (1.0 - c["porosity"])
         label = f"{sample} {kpa} kPa"
