@@ -1,7 +1,7 @@
 """The critical state at the paper's conditions (docs/validation.md "Critical state at the
 paper's conditions"): a dense, a medium and a loose 10,000-sphere periodic cell of the paper's
 Table 1 parameters, prepared at 100, 300 and 500 kPa (the medium one at 100 and 300) and
-sheared in drained triaxial compression at 68.9 /s to 40-50 % axial strain with ``warpdem
+sheared in drained triaxial compression at 7.3 /s (I = 1e-4) to 40-50 % axial strain with ``warpdem
 sweep``; writes each test's end-of-shear values and the critical-state test's window changes
 to docs/runs/critical_state_paper.csv, the critical state line through every test that
 reached it to docs/runs/critical_state_paper.json and the curves to
@@ -27,7 +27,7 @@ from warpdem.io.results import read_results
 COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
           "--set", "material.generation_friction_angle_deg=45.0",
           "--set", "material.generation_rolling_stiffness=0.3"]
-"""The paper preset (Table 1, 68.9 /s) in a periodic cell, grown with 45 deg and alpha_r 0.3
+"""The paper preset (Table 1, 7.3 /s) in a periodic cell, grown with 45 deg and alpha_r 0.3
 (docs/triaxial.md "Aiming at a porosity")."""
 
 PRESSURES = ["--vary", "test.confining_pressure=100e3,300e3,500e3"]
