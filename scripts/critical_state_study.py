@@ -14,14 +14,14 @@ exists, so running this again after an interruption continues where it stopped.
 """
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 from study_runs import RUNS, arguments, sweep_and_analyze, write_table
 
 from warpdem.analysis import shear_curves
-from warpdem.critical import CRITICAL_WINDOW, critical_state_line, state_parameter
+from warpdem.apps.sweep import write_critical_state
+from warpdem.critical import REFERENCE_PRESSURE, window_changes
 from warpdem.io.results import read_results
 
 COMMON = ["--preset", "paper", "--set", "sample.boundary='periodic'",
@@ -47,30 +47,10 @@ SAMPLES = {
 """Each sample's settings: its preparation goal, its axial strain and its pressures."""
 
 
-def window_changes(curves: dict) -> dict:
-    """The changes across the last CRITICAL_WINDOW of axial strain of q/p', p' (relative) and
-    e (absolute), from least-squares lines, as warpdem/critical.py tests them."""
-    strain = np.abs(curves["axial_strain"])
-    rows = strain >= strain[-1] - CRITICAL_WINDOW
-    x = strain[rows]
-    p = curves["mean_stress"][rows]
-    eta = curves["deviator_stress"][rows] / p
-    n = curves["porosity"][rows]
-    e = n / (1.0 - n)
-
-    def change(y):
-        return float(np.polyfit(x, y, 1)[0] * (x[-1] - x[0]))
-
-    return {"eta_mean_last_window": float(eta.mean()),
-            "eta_change": change(eta) / float(eta.mean()),
-            "mean_stress_change": change(p) / float(p.mean()),
-            "void_ratio_change": change(e)}
-
-
 def main() -> None:
     args = arguments(__doc__.splitlines()[0], "critical_state")
     out = Path(args.out)
-    rows, curves_of = [], {}
+    rows, summaries, curves_of = [], [], {}
     for sample, settings in SAMPLES.items():
         tests = sweep_and_analyze([*COMMON, *settings], out / sample, args.ranks,
                                   "prepare.target_porosity=*")
@@ -85,38 +65,33 @@ def main() -> None:
                    "axial_strain_end": round(float(abs(curves["axial_strain"][-1])), 3),
                    "peak_friction_angle_deg": round(summary["peak_friction_angle_deg"], 2),
                    "dilatancy_angle_deg": round(summary["dilatancy_angle_deg"], 2)}
-            row |= {k: round(v, 4) for k, v in window_changes(curves).items()}
-            row |= {"reached": summary["critical_state_reached"],
-                    "critical_stress_ratio": summary["critical_stress_ratio"],
-                    "critical_mean_stress_kpa": (summary["critical_mean_stress"] / 1e3
-                                                 if summary["critical_mean_stress"] else None),
-                    "critical_void_ratio": summary["critical_void_ratio"]}
+            w = window_changes(curves["axial_strain"], curves["deviator_stress"],
+                               curves["mean_stress"], curves["porosity"])
+            row |= {"eta_mean_last_window": round(w["stress_ratio"], 4),
+                    "eta_change": round(w["stress_ratio_change"] / w["stress_ratio"], 4),
+                    "mean_stress_change": round(w["mean_stress_change"] / w["mean_stress"], 4),
+                    "void_ratio_change": round(w["void_ratio_change"], 4),
+                    "reached": summary["critical_state_reached"]}
+            row |= {column: None if summary[key] is None else round(summary[key] / scale, 4)
+                    for key, column, scale in (
+                        ("critical_stress_ratio", "critical_stress_ratio", 1.0),
+                        ("critical_mean_stress", "critical_mean_stress_kpa", 1e3),
+                        ("critical_void_ratio", "critical_void_ratio", 1.0))}
             rows.append(row)
+            summaries.append({"name": f"{sample}/{test.name}", **summary})
             curves_of[(sample, row["confining_kpa"])] = curves
-    reached = [r for r in rows if r["reached"]]
-    line = critical_state_line([r["critical_mean_stress_kpa"] * 1e3 for r in reached],
-                               [r["critical_void_ratio"] for r in reached])
-    ratios = [r["critical_stress_ratio"] for r in reached]
-    for row in rows:
-        psi = state_parameter(row["void_ratio_initial"], row["confining_kpa"] * 1e3, line)
+    # the line, M and each test's psi as `sweep` writes them (critical_state.json)
+    table = write_critical_state(RUNS / "critical_state_paper.json", summaries)
+    for row, test in zip(rows, table["tests"]):
+        psi = test["state_parameter"]
         row["state_parameter"] = None if psi is None else round(psi, 4)
-        for key in ("critical_stress_ratio", "critical_mean_stress_kpa", "critical_void_ratio"):
-            if row[key] is not None:
-                row[key] = round(row[key], 4)
     write_table("critical_state_paper.csv", rows)
-    result = {"tests_at_critical_state": len(reached),
-              "critical_stress_ratio": float(np.mean(ratios)) if ratios else None,
-              "critical_stress_ratio_spread": float(np.ptp(ratios)) if ratios else None,
-              "critical_friction_angle_deg": (
-                  math.degrees(math.asin(3 * np.mean(ratios) / (6 + np.mean(ratios))))
-                  if ratios else None)} | line
-    (RUNS / "critical_state_paper.json").write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    plot(curves_of, line)
+    plot(curves_of, table)
 
 
 def plot(curves_of: dict, line: dict) -> None:
-    """q/p' and e against axial strain, and e against p' with the critical state line."""
+    """q/p' and e against axial strain, and e against p' with the critical state ``line``
+    (e_gamma and lambda, as critical_state.json has them)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,7 +112,8 @@ def plot(curves_of: dict, line: dict) -> None:
         axes[2].plot(c["mean_stress"][-1] / 1e3, e[-1], "o", color=colors[kpa])
     if line["e_gamma"] is not None:
         p = np.geomspace(80, 1200, 20)
-        axes[2].semilogx(p, line["e_gamma"] - line["lambda"] * np.log(p), "k-", lw=2,
+        e_cs = line["e_gamma"] - line["lambda"] * np.log(p * 1e3 / REFERENCE_PRESSURE)
+        axes[2].semilogx(p, e_cs, "k-", lw=2,
                          alpha=0.4, label="critical state line")
     axes[0].set(xlabel="axial strain", ylabel="q / p'")
     axes[1].set(xlabel="axial strain", ylabel="void ratio e")

@@ -44,27 +44,41 @@ def _change(x: np.ndarray, y: np.ndarray) -> float:
     return float(slope * (x[-1] - x[0]))
 
 
+def window_changes(axial_strain: np.ndarray, deviator: np.ndarray, mean_stress: np.ndarray,
+                   porosity: np.ndarray, window: float = CRITICAL_WINDOW) -> dict | None:
+    """The last ``window`` of axial strain of one shear's rows (|axial strain|, q [Pa], p' [Pa],
+    porosity): the means of q/p', p' [Pa] and e over it and their changes across it, from
+    least-squares lines against axial strain; None when the shear is shorter than the window
+    or has fewer than four rows in it."""
+    strain = np.abs(np.asarray(axial_strain, dtype=float))
+    if len(strain) < 4 or strain[-1] - strain[0] < window:
+        return None
+    rows = strain >= strain[-1] - window
+    if rows.sum() < 4:
+        return None
+    x = strain[rows]
+    p = np.asarray(mean_stress, dtype=float)[rows]
+    eta = np.asarray(deviator, dtype=float)[rows] / p
+    n = np.asarray(porosity, dtype=float)[rows]
+    e = n / (1.0 - n)
+    return {"stress_ratio": float(eta.mean()), "mean_stress": float(p.mean()),
+            "void_ratio": float(e.mean()), "stress_ratio_change": _change(x, eta),
+            "mean_stress_change": _change(x, p), "void_ratio_change": _change(x, e)}
+
+
 def critical_values(axial_strain: np.ndarray, deviator: np.ndarray, mean_stress: np.ndarray,
                     porosity: np.ndarray, window: float = CRITICAL_WINDOW) -> dict:
     """The critical-state summary of one shear from its rows (|axial strain|, q [Pa], p'
     [Pa], porosity): ``critical_state_reached`` and, when reached, M, p'_cs [Pa] and e_cs
     (None otherwise, and None for all when the shear is shorter than the window)."""
     out = dict.fromkeys(KEYS)
-    strain = np.abs(np.asarray(axial_strain, dtype=float))
-    if len(strain) < 4 or strain[-1] - strain[0] < window:
+    w = window_changes(axial_strain, deviator, mean_stress, porosity, window)
+    if w is None:
         return out
-    rows = strain >= strain[-1] - window
-    if rows.sum() < 4:
-        return out
-    x = strain[rows]
-    p = np.asarray(mean_stress, dtype=float)[rows]
-    eta = np.asarray(deviator, dtype=float)[rows] / p
-    n = np.asarray(porosity, dtype=float)[rows]
-    e = n / (1.0 - n)
-    eta_mean, p_mean, e_mean = float(eta.mean()), float(p.mean()), float(e.mean())
-    reached = (abs(_change(x, eta)) <= ETA_TOLERANCE * abs(eta_mean)
-               and abs(_change(x, p)) <= MEAN_STRESS_TOLERANCE * p_mean
-               and abs(_change(x, e)) <= VOID_RATIO_TOLERANCE)
+    eta_mean, p_mean, e_mean = w["stress_ratio"], w["mean_stress"], w["void_ratio"]
+    reached = (abs(w["stress_ratio_change"]) <= ETA_TOLERANCE * abs(eta_mean)
+               and abs(w["mean_stress_change"]) <= MEAN_STRESS_TOLERANCE * p_mean
+               and abs(w["void_ratio_change"]) <= VOID_RATIO_TOLERANCE)
     out["critical_state_reached"] = bool(reached)
     if reached:
         out.update(critical_stress_ratio=eta_mean, critical_mean_stress=p_mean,
