@@ -40,6 +40,9 @@ from yade.wrapper import (Bo1_Box_Aabb, Bo1_Sphere_Aabb, ForceResetter, FrictMat
                           TriaxialStressController)
 from yade.minieigenHP import Vector3
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))
+from yade_common import axis_stresses, coordination, read_packing, wall_box  # noqa: E402
+
 parser = argparse.ArgumentParser(prog="prepare.py")
 parser.add_argument("cloud")
 parser.add_argument("out")
@@ -55,18 +58,7 @@ args = parser.parse_args(sys.argv[1:])
 os.makedirs(args.out, exist_ok=True)
 
 
-def read_cloud(path):
-    with open(path) as f:
-        header = f.readline().split()
-        assert header[:2] == ["#", "box"], "first line: # box ..."
-        values = [float(v) for v in header[2:]]
-        lower, upper = values[-6:-3], values[-3:]
-        spheres = [[float(v) for v in line.split()[:4]] for line in f if line.strip()
-                   and not line.startswith("#")]
-    return lower, upper, spheres
-
-
-lower, upper, spheres = read_cloud(args.cloud)
+lower, upper, spheres = read_packing(args.cloud)
 O.materials.append(FrictMat(young=args.young, poisson=0.1,
                             frictionAngle=math.radians(args.friction), density=2600.0,
                             label="spheres"))
@@ -104,24 +96,8 @@ def set_goal(goal):
     triax.goal1 = triax.goal2 = triax.goal3 = -goal
 
 
-def coordination():
-    count = sum(1 for i in O.interactions
-                if i.isReal and i.id1 in sphere_set and i.id2 in sphere_set)
-    return 2.0 * count / len(sphere_ids)
-
-
-def axis_stresses():
-    """Per axis the mean of its two walls' stress [Pa], compression positive (YADE gives each
-    wall's stress vector with compression negative)."""
-    ids = [(triax.wall_left_id, triax.wall_right_id), (triax.wall_bottom_id, triax.wall_top_id),
-           (triax.wall_back_id, triax.wall_front_id)]
-    return [-0.5 * (triax.stress(a)[axis] + triax.stress(b)[axis])
-            for axis, (a, b) in enumerate(ids)]
-
-
 def write_packing(name):
-    lo = [O.bodies[wall_ids[2 * a]].state.pos[a] for a in range(3)]
-    hi = [O.bodies[wall_ids[2 * a + 1]].state.pos[a] for a in range(3)]
+    lo, hi = wall_box(wall_ids)
     with open(os.path.join(args.out, name), "w") as f:
         f.write("# box " + " ".join(f"{v:.17g}" for v in lo + hi) + "\n")
         for i in sphere_ids:
@@ -133,10 +109,10 @@ def write_packing(name):
 def check():
     name = phases[state["phase"]]
     goal = goals[state["phase"]]
-    s = axis_stresses()
+    s = axis_stresses(triax)
     unbalanced = utils.unbalancedForce()
     log.write(f"{name},{O.iter},{O.time:.9g},{s[0]:.9g},{s[1]:.9g},{s[2]:.9g},"
-              f"{triax.porosity:.9g},{coordination():.6g},{unbalanced:.6g}\n")
+              f"{triax.porosity:.9g},{coordination(sphere_set):.6g},{unbalanced:.6g}\n")
     log.flush()
     if name == "expand":
         done = abs(triax.meanStress + goal) <= 0.01 * goal and unbalanced < 0.01
@@ -149,7 +125,7 @@ def check():
     if not done:
         return
     print(f"{name}: done at iteration {O.iter}, porosity {triax.porosity:.4f}, "
-          f"coordination {coordination():.3f}", flush=True)
+          f"coordination {coordination(sphere_set):.3f}", flush=True)
     write_packing(f"packing_{goal:g}.txt")
     state["phase"] += 1
     if state["phase"] == len(phases):

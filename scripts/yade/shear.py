@@ -55,6 +55,9 @@ from yade.wrapper import (Bo1_Box_Aabb, Bo1_Sphere_Aabb, CohFrictMat, ForceReset
                           Law2_ScGeom_MindlinPhys_Mindlin, NewtonIntegrator, PyRunner,
                           TriaxialStressController)
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))
+from yade_common import axis_stresses, coordination, read_packing, wall_box  # noqa: E402
+
 parser = argparse.ArgumentParser(prog="shear.py")
 parser.add_argument("packing")
 parser.add_argument("out")
@@ -76,10 +79,7 @@ parser.add_argument("--max-steps", type=int, default=3_000_000)
 args = parser.parse_args(sys.argv[1:])
 os.makedirs(args.out, exist_ok=True)
 
-with open(args.packing) as f:
-    assert f.readline().startswith("# box"), "first line: # box ..."
-    spheres = [[float(v) for v in line.split()[:4]] for line in f
-               if line.strip() and not line.startswith("#")]
+_, _, spheres = read_packing(args.packing)
 lower = [min(s[a] - s[3] for s in spheres) for a in range(3)]
 upper = [max(s[a] + s[3] for s in spheres) for a in range(3)]
 
@@ -130,26 +130,6 @@ log.write("phase,iteration,time,lower_x,lower_y,lower_z,upper_x,upper_y,upper_z,
 state = {"phase": "consolidate", "length0": None}
 
 
-def coordination():
-    count = sum(1 for i in O.interactions
-                if i.isReal and i.id1 in sphere_set and i.id2 in sphere_set)
-    return 2.0 * count / len(sphere_ids)
-
-
-def axis_stresses():
-    """Per axis the mean of its two walls' stress [Pa], compression positive."""
-    ids = [(triax.wall_left_id, triax.wall_right_id), (triax.wall_bottom_id, triax.wall_top_id),
-           (triax.wall_back_id, triax.wall_front_id)]
-    return [-0.5 * (triax.stress(a)[axis] + triax.stress(b)[axis])
-            for axis, (a, b) in enumerate(ids)]
-
-
-def wall_box():
-    lo = [O.bodies[wall_ids[2 * a]].state.pos[a] for a in range(3)]
-    hi = [O.bodies[wall_ids[2 * a + 1]].state.pos[a] for a in range(3)]
-    return lo, hi
-
-
 def switch_material():
     """The shear's friction and rolling stiffness, on the contacts that exist (their shear
     force and moment carried on) and for the new ones (as warpdem's switch at the end of
@@ -168,10 +148,10 @@ def switch_material():
 
 
 def check():
-    s = axis_stresses()
-    lo, hi = wall_box()
+    s = axis_stresses(triax)
+    lo, hi = wall_box(wall_ids)
     unbalanced = utils.unbalancedForce()
-    row = [O.iter, O.time, *lo, *hi, *s, triax.porosity, coordination(), unbalanced]
+    row = [O.iter, O.time, *lo, *hi, *s, triax.porosity, coordination(sphere_set), unbalanced]
     log.write(state["phase"] + "," + ",".join(f"{v:.12g}" for v in row) + "\n")
     log.flush()
     if O.iter > args.max_steps:
@@ -181,7 +161,7 @@ def check():
     if state["phase"] == "consolidate":
         if max(abs(v - args.pressure) for v in s) <= 0.01 * args.pressure and unbalanced < 0.01:
             print(f"consolidated at iteration {O.iter}, porosity {triax.porosity:.4f}, "
-                  f"coordination {coordination():.3f}", flush=True)
+                  f"coordination {coordination(sphere_set):.3f}", flush=True)
             state["phase"] = "shear"
             if args.generation_friction is not None:
                 switch_material()
