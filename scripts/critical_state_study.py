@@ -1,6 +1,6 @@
 """The critical state at the paper's conditions (docs/validation.md "Critical state at the
 paper's conditions"): a dense, a medium and a loose 10,000-sphere periodic cell of the paper's
-Table 1 parameters, prepared at 100, 300 and 500 kPa (the medium one at 100 and 300) and
+Table 1 parameters, prepared at 100, 300 and 500 kPa and
 sheared in drained triaxial compression at 7.3 /s (I = 1e-4) to 40-50 % axial strain with ``warpdem
 sweep``; writes each test's end-of-shear values and the critical-state test's window changes
 to docs/runs/critical_state_paper.csv, the critical state line through every test that
@@ -36,9 +36,9 @@ SAMPLES = {
     # grown to 10 kPa, consolidated and densified to the goal
     "dense": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.39",
               *PRESSURES],
-    # denser than critical, as it turned out (it dilates): run at two pressures only
+    # denser than critical, as it turned out (it dilates)
     "medium": ["--set", "test.axial_strain=0.5", "--vary", "prepare.target_porosity=0.43",
-               "--vary", "test.confining_pressure=100e3,300e3"],
+               *PRESSURES],
     # grown slowly straight to sigma_r: the loosest the recipe gives (0.45 is met at once)
     "loose": ["--set", "prepare.max_multiplier=1.0005", "--set", "prepare.expand_stress=0.0",
               "--set", "test.axial_strain=0.4", "--vary", "prepare.target_porosity=0.45",
