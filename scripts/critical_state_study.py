@@ -1,11 +1,10 @@
 """The critical state at the paper's conditions (docs/validation.md "Critical state at the
 paper's conditions"): a dense, a medium and a loose 10,000-sphere periodic cell of the paper's
-Table 1 parameters, prepared at 100, 300 and 500 kPa and
-sheared in drained triaxial compression at 7.3 /s (I = 1e-4) to 40-50 % axial strain with ``warpdem
-sweep``; writes each test's end-of-shear values and the critical-state test's window changes
-to docs/runs/critical_state_paper.csv, the critical state line through every test that
-reached it to docs/runs/critical_state_paper.json and the curves to
-docs/runs/critical_state_paper.png.
+Table 1 parameters, prepared at 100, 300 and 500 kPa and sheared in drained triaxial
+compression at 7.3 /s (I = 1e-4) to 40-50 % axial strain with ``warpdem sweep``; writes each
+test's end-of-shear values and the critical-state test's window changes to
+docs/runs/critical_state_paper.csv, the critical state line through every test that reached it
+to docs/runs/critical_state_paper.json and the curves to docs/runs/critical_state_paper.png.
 
     .venv/bin/python scripts/critical_state_study.py [--out runs/critical_state] [--ranks 1]
 

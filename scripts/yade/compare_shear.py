@@ -21,27 +21,25 @@ import numpy as np
 
 from warpdem.analysis import ELASTIC_STRAIN, WINDOW_STRAIN, shear_curves, triaxial_values
 from warpdem.io.results import read_results
+from warpdem.phases import SHEAR
 
 KEYS = ("young_modulus", "poisson_ratio", "peak_friction_angle_deg", "dilatancy_angle_deg",
         "axial_strain_at_peak", "peak_deviator_stress")
 
 
-def yade_curves(path: Path) -> dict:
-    """Shear curves of a shear.py log: rows from the last consolidation row (the shear's
-    start) on, strains ln(L_0 / L) of the wall box."""
+def yade_series(path: Path) -> dict:
+    """A shear.py log as the series of a warpdem results.h5 that ``shear_curves`` reads: its
+    rows from the last consolidation row (the shear's start) on, all marked as shear."""
     with open(path / "log.csv") as f:
         rows = list(csv.DictReader(f))
     start = max(k for k, r in enumerate(rows) if r["phase"] == "consolidate")
-    rows = rows[start:]
-    col = {key: np.array([float(r[key]) for r in rows]) for key in rows[0] if key != "phase"}
-    length = np.stack([col[f"upper_{a}"] - col[f"lower_{a}"] for a in "xyz"], axis=1)
-    strain = np.log(length[0] / length)
-    lateral = 0.5 * (col["s_xx"] + col["s_yy"])
-    return {"axial_strain": strain[:, 2], "volumetric_strain": strain.sum(axis=1),
-            "axial_stress": col["s_zz"], "lateral_stress": lateral,
-            "deviator_stress": col["s_zz"] - lateral, "stress_xx": col["s_xx"],
-            "stress_yy": col["s_yy"], "porosity": col["porosity"],
-            "coordination_number": col["coordination"]}
+    col = {key: np.array([float(r[key]) for r in rows[start:]]) for key in rows[0]
+           if key != "phase"}
+    return {"phase": np.full(len(col["iteration"]), SHEAR),
+            "wall_lower": np.stack([col[f"lower_{a}"] for a in "xyz"], axis=1),
+            "wall_upper": np.stack([col[f"upper_{a}"] for a in "xyz"], axis=1),
+            "stress_xx": col["s_xx"], "stress_yy": col["s_yy"], "stress_zz": col["s_zz"],
+            "porosity": col["porosity"], "coordination_number": col["coordination"]}
 
 
 CURVES = ("volumetric_strain", "axial_stress", "lateral_stress", "deviator_stress", "stress_xx",
@@ -58,7 +56,7 @@ def resampled(c: dict, strain: np.ndarray) -> dict:
 
 def curves(run: Path) -> tuple[str, dict]:
     if (run / "log.csv").exists():
-        return "YADE", yade_curves(run)
+        return "YADE", shear_curves(yade_series(run))
     return "warpdem", shear_curves(read_results(run / "results.h5")[0])
 
 
